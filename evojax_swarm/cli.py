@@ -1,0 +1,153 @@
+"""The ``evojax-swarm`` command.
+
+    evojax-swarm run [SCENARIO] [--set key=value ...] [--out DIR] [--resume RUN_DIR|CHECKPOINT]
+    evojax-swarm list
+
+A scenario is a path to a TOML file or the name of one in ``scenarios/``; with no
+scenario, ``run`` runs the default one. Problems with the input are reported as
+one line on stderr with exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+__all__ = ["main"]
+
+
+class _Exit(Exception):
+    def __init__(self, message: str, code: int = 2):
+        super().__init__(message)
+        self.code = code
+
+
+def _fmt(x) -> str:
+    try:
+        return f"{float(x):.4g}"
+    except (TypeError, ValueError):
+        return str(x)
+
+
+def _cmd_run(args) -> int:
+    from evojax_swarm import experiment
+    from evojax_swarm.io import checkpoint
+
+    resume_ckpt = None
+    if args.resume is not None:
+        target = Path(args.resume)
+        if target.is_file():
+            resume_ckpt, run_dir = target, target.parent.parent
+        elif target.is_dir():
+            run_dir = target
+            resume_ckpt = checkpoint.latest(run_dir / "checkpoints")
+            if resume_ckpt is None:
+                raise _Exit(f"--resume {target}: no checkpoint in {target / 'checkpoints'}")
+        else:
+            raise _Exit(f"--resume {target}: no such run directory or checkpoint")
+        if args.scenario is not None:
+            raise _Exit("--resume takes the scenario from the run directory; do not give one")
+        config = run_dir / "config.toml"
+        if not config.is_file():
+            raise _Exit(f"--resume {target}: {config} is missing")
+        raw = experiment.load_scenario(str(config))
+        out = Path(args.out) if args.out else run_dir
+    else:
+        raw = experiment.load_scenario(args.scenario)
+        out = None
+    raw = experiment.apply_overrides(raw, args.set or [])
+    exp = experiment.build(raw)
+    if out is None:
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        out = Path(args.out) if args.out else Path("runs") / f"{exp.config['name']}-{stamp}"
+    if resume_ckpt is not None and out != run_dir:
+        # resuming into another directory: carry the config and the log over first
+        out.mkdir(parents=True, exist_ok=True)
+        for name in ("config.toml", "config.json", "metrics.jsonl"):
+            src = run_dir / name
+            if src.exists():
+                (out / name).write_bytes(src.read_bytes())
+
+    from tqdm import tqdm
+
+    total = exp.config["generations"]
+    bar = tqdm(total=total, unit="gen", dynamic_ncols=True, file=sys.stderr, disable=args.quiet,
+               desc=exp.config["name"])
+    if resume_ckpt is not None:
+        bar.update(int(checkpoint.read_meta(resume_ckpt)["generation"]))
+
+    def progress(last):
+        bar.update(int(last["n"]))
+        bar.set_postfix_str(
+            f"best {_fmt(last['fitness_best'])} mean {_fmt(last['fitness_mean'])} "
+            f"evals/s {_fmt(last['evals_per_s'])}"
+        )
+
+    print(f"run directory: {out}", file=sys.stderr)
+    try:
+        summary = experiment.run(exp, out, resume_from=resume_ckpt, progress=progress)
+    finally:
+        bar.close()
+    line = ", ".join(f"{k} {_fmt(v)}" for k, v in summary.items() if k != "scenario")
+    print(f"{summary['scenario']}: {line}")
+    print(f"wrote {out}/ (config.toml, metrics.jsonl, checkpoints/, best_genome.npy, fitness.png)")
+    return 0
+
+
+def _cmd_list(args) -> int:
+    from evojax_swarm import POLICIES, STRATEGIES, TASKS
+    from evojax_swarm.experiment import DEFAULT_SCENARIO, SCENARIO_DIR
+
+    print("scenarios:")
+    for p in sorted(SCENARIO_DIR.glob("*.toml")):
+        mark = " (default)" if p.stem == DEFAULT_SCENARIO else ""
+        desc = ""
+        try:
+            import tomllib
+
+            desc = tomllib.loads(p.read_text()).get("description", "")
+        except Exception:
+            pass
+        print(f"  {p.stem:28s}{mark} {desc}")
+    print("tasks:      " + ", ".join(sorted(TASKS)))
+    print("strategies: " + ", ".join(sorted(STRATEGIES)))
+    print("policies:   " + ", ".join(sorted(POLICIES)))
+    return 0
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="evojax-swarm", description="Evolve swarm controllers in compiled JAX.")
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="run a scenario into a run directory")
+    r.add_argument("scenario", nargs="?", help="scenario file or name in scenarios/ (default: the default scenario)")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key, e.g. strategy.sigma=0.05")
+    r.add_argument("--out", help="run directory (default runs/<name>-<time>)")
+    r.add_argument("--resume", metavar="RUN_DIR|CHECKPOINT", help="continue a run from its latest (or the given) checkpoint")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=_cmd_run)
+    ls = sub.add_parser("list", help="list scenarios, tasks, strategies and policies")
+    ls.set_defaults(func=_cmd_list)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    from evojax_swarm.experiment import ConfigError
+
+    try:
+        return args.func(args)
+    except (ConfigError, _Exit) as e:
+        print(f"evojax-swarm: error: {e}", file=sys.stderr)
+        return getattr(e, "code", 2)
+    except OSError as e:  # an unwritable run directory, a vanished file ...
+        print(f"evojax-swarm: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("evojax-swarm: interrupted; the last checkpoint is intact", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

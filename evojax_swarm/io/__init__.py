@@ -1,0 +1,1 @@
+"""Run-directory I/O: metrics log, atomic checkpoints, plots."""

@@ -1,0 +1,6 @@
+"""Tasks: one module per task, registered by name in ``TASKS``."""
+
+from evojax_swarm.tasks.base import TASKS, Evaluation, Evaluator, make_task, register_task
+from evojax_swarm.tasks import functions  # noqa: F401  (registers sphere, rastrigin, rosenbrock)
+
+__all__ = ["TASKS", "Evaluation", "Evaluator", "make_task", "register_task"]

@@ -1,0 +1,293 @@
+"""The trainer: one generation = ask -> decode -> evaluate every team in every trial -> tell.
+
+A generation is one compiled XLA function and many generations are a
+``lax.scan`` of it (DESIGN.md, "Trainer")::
+
+    trainer = Trainer(strategy, task, n_trials=5)
+    state = trainer.init(jax.random.key(0))
+    state, history = trainer.run(state, 100)     # history: dict name -> np.ndarray[100]
+
+``run`` calls one compiled *chunk* (a scan of ``chunk`` generations) repeatedly; the
+number of generations actually executed in a chunk is a traced argument, so a last,
+shorter chunk reuses the same executable (nothing recompiles across chunks). Between
+chunks the host sees the state: that is where progress bars and checkpoints live.
+
+The population axis is sharded over every visible device (``jax.sharding``): the
+evaluation is partitioned team-wise, the fitness is gathered before ``tell`` so the
+optimizer update is computed replicated. Results on n devices equal those on one
+up to float rounding (XLA may vectorize a partitioned loop differently, so the last
+bit of a fitness can differ); on a fixed device set a run is bit-reproducible.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
+
+from evojax_swarm import struct
+from evojax_swarm.strategies.base import Strategy, sanitize_fitness
+from evojax_swarm.tasks.base import Evaluator
+
+Array = jax.Array
+
+__all__ = ["Trainer", "TrainState"]
+
+AGGREGATES = ("mean", "min", "median")
+
+
+@struct.dataclass
+class TrainState:
+    key: Array
+    strategy_state: Any
+    generation: Array  # i32[]: generations completed
+    evaluations: Array  # i32[]: candidate evaluations (rows asked for) so far
+    episodes: Array  # i32[]: episodes simulated so far (teams x trials)
+
+
+def _aggregate(values: Array, how: str, axis: int) -> Array:
+    if how == "mean":
+        return jnp.mean(values, axis=axis)
+    if how == "min":
+        return jnp.min(values, axis=axis)
+    return jnp.median(values, axis=axis)
+
+
+def _finite_stats(fitness: Array) -> dict[str, Array]:
+    finite = jnp.isfinite(fitness)
+    n = jnp.maximum(jnp.sum(finite), 1)
+    mean = jnp.sum(jnp.where(finite, fitness, 0.0)) / n
+    var = jnp.sum(jnp.where(finite, (fitness - mean) ** 2, 0.0)) / n
+    return {
+        "fitness_best": jnp.max(jnp.where(finite, fitness, -jnp.inf)),
+        "fitness_mean": mean,
+        "fitness_std": jnp.sqrt(var),
+        "fitness_worst": jnp.min(jnp.where(finite, fitness, jnp.inf)),
+        "n_nonfinite": jnp.sum(~finite).astype(jnp.int32),
+    }
+
+
+class Trainer:
+    """Compiled generations of ``strategy`` on ``task``.
+
+    Args:
+      strategy: a registered Strategy (structure only; static).
+      task: an Evaluator (structure only; static). ``task.dim`` must equal ``strategy.dim``.
+      n_trials: trials (episodes) per candidate team; fitness is aggregated over them.
+      aggregate: "mean", "min" or "median" over trials.
+      params: the strategy's tunable numbers (default ``strategy.default_params()``).
+      chunk: generations per compiled scan call.
+      common_trials: every team sees the same trial keys within a generation
+        (common random numbers); off by default.
+      devices: devices to shard the population axis over (default: all visible).
+    """
+
+    def __init__(
+        self,
+        strategy: Strategy,
+        task: Evaluator,
+        *,
+        n_trials: int = 1,
+        aggregate: str = "mean",
+        params: Any = None,
+        chunk: int = 10,
+        common_trials: bool = False,
+        devices: Sequence[jax.Device] | None = None,
+    ):
+        if task.dim != strategy.dim:
+            raise ValueError(f"task dim {task.dim} != strategy dim {strategy.dim}")
+        if n_trials < 1:
+            raise ValueError(f"n_trials must be >= 1, got {n_trials}")
+        if aggregate not in AGGREGATES:
+            raise ValueError(f"aggregate must be one of {AGGREGATES}, got {aggregate!r}")
+        if chunk < 1:
+            raise ValueError(f"chunk must be >= 1, got {chunk}")
+        rows = strategy.evals_per_generation
+        if rows % task.team_size:
+            raise ValueError(
+                f"the strategy asks for {rows} candidates per generation, "
+                f"not a multiple of the task's team size {task.team_size}"
+            )
+        self.strategy = strategy
+        self.task = task
+        self.n_trials = n_trials
+        self.aggregate = aggregate
+        self.params = strategy.default_params() if params is None else params
+        self.chunk = chunk
+        self.common_trials = common_trials
+        self.n_teams = rows // task.team_size
+
+        devices = list(jax.devices() if devices is None else devices)
+        self.mesh = Mesh(np.array(devices), ("pop",)) if len(devices) > 1 else None
+        if self.mesh is not None and self.n_teams % len(devices):
+            # Uneven shards would pad; keep the population whole instead.
+            self.mesh = None
+        self.trace_count = 0  # how many times the chunk function was traced
+        self._generation_jit = jax.jit(self._generation)
+        self._chunk_jit = jax.jit(self._chunk)
+        self._replicate_cache: dict[int, Callable] = {}
+
+    # -- the compiled pieces ----------------------------------------------------
+    def init(self, key: Array) -> TrainState:
+        k_init, k_run = jax.random.split(key)
+        zero = jnp.zeros((), jnp.int32)
+        return TrainState(
+            key=k_run,
+            strategy_state=self.strategy.init(k_init, self.params),
+            generation=zero,
+            evaluations=zero,
+            episodes=zero,
+        )
+
+    def _constrain(self, x: Array, spec: P) -> Array:
+        if self.mesh is None:
+            return x
+        return jax.lax.with_sharding_constraint(x, NamedSharding(self.mesh, spec))
+
+    def evaluate(self, key: Array, thetas: Array):
+        """Every team in every trial. thetas: f32[rows, dim] -> (fitness f32[rows], components, aux)."""
+        team = self.task.team_size
+        teams = thetas.reshape(self.n_teams, team, -1)
+        teams = self._constrain(teams, P("pop"))
+        if self.common_trials:
+            trial_keys = jax.random.split(key, self.n_trials)
+            keys = jnp.broadcast_to(trial_keys, (self.n_teams,) + trial_keys.shape)
+        else:
+            keys = jax.random.split(key, (self.n_teams, self.n_trials))
+        keys = self._constrain(keys, P("pop"))
+        per_trial = jax.vmap(self.task.evaluate, in_axes=(0, None))  # over trials
+        per_team = jax.vmap(per_trial, in_axes=(0, 0))  # over teams
+        ev = per_team(keys, teams)  # leaves: [n_teams, n_trials, team, ...]
+        # Gather before tell: the optimizer update runs replicated, never partitioned,
+        # so selection and ranking see one array whatever the device count.
+        fitness = self._constrain(ev.fitness, P())
+        components = self._constrain(ev.components, P())
+        fitness = _aggregate(fitness, self.aggregate, axis=1).reshape(-1)
+        components = {k: jnp.mean(v, axis=1).reshape(-1) for k, v in components.items()}
+        return fitness, components, ev.aux
+
+    def _neighbours(self, aux: dict) -> Array | None:
+        """Task-provided neighbourhoods (first trial), block-diagonal over teams."""
+        nb = aux.get("neighbours")
+        if nb is None:
+            return None
+        nb = nb[:, 0]  # [n_teams, team, team]
+        team = self.task.team_size
+        idx = jnp.arange(self.n_teams * team)
+        t, m = idx // team, idx % team
+        same_team = t[:, None] == t[None, :]
+        return same_team & nb[t[:, None], m[:, None], m[None, :]]
+
+    def _generation(self, state: TrainState, params: Any):
+        key, k_ask, k_eval, k_tell = jax.random.split(state.key, 4)
+        strategy = self.strategy
+        genomes, sstate = strategy.ask(k_ask, state.strategy_state, params)
+        thetas = strategy.decode(genomes)
+        raw_fitness, components, aux = self.evaluate(k_eval, thetas)
+        fitness = sanitize_fitness(raw_fitness)
+        feedback = {}
+        if strategy.uses_neighbours:
+            nb = self._neighbours(aux)
+            if nb is not None:
+                feedback["neighbours"] = nb
+        sstate, smetrics = strategy.tell(k_tell, genomes, fitness, sstate, params, **feedback)
+
+        rows = strategy.evals_per_generation
+        new = TrainState(
+            key=key,
+            strategy_state=sstate,
+            generation=state.generation + 1,
+            evaluations=state.evaluations + rows,
+            episodes=state.episodes + self.n_teams * self.n_trials,
+        )
+        metrics = {"generation": new.generation, "evaluations": new.evaluations, "episodes": new.episodes}
+        metrics.update(_finite_stats(raw_fitness))
+        _, best_fitness = strategy.best(sstate)
+        metrics["best_so_far"] = best_fitness
+        i_best = jnp.argmax(fitness)
+        for name, value in components.items():
+            metrics[f"mean/{name}"] = jnp.mean(value)
+            metrics[f"best/{name}"] = value[i_best]
+        for name, value in smetrics.items():
+            metrics[f"strategy/{name}"] = value
+        return new, metrics
+
+    def _chunk(self, state: TrainState, params: Any, n_active: Array):
+        """``chunk`` generations under one scan; only the first ``n_active`` run."""
+        self.trace_count += 1
+        shapes = jax.eval_shape(self._generation, state, params)[1]
+
+        def skip(carry):
+            return carry, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
+
+        def body(carry, i):
+            return jax.lax.cond(i < n_active, lambda c: self._generation(c, params), skip, carry)
+
+        return jax.lax.scan(body, state, jnp.arange(self.chunk))
+
+    # -- host API ------------------------------------------------------------
+    def generation(self, state: TrainState) -> tuple[TrainState, dict]:
+        """One compiled generation (mostly for interactive use and tests)."""
+        return self._generation_jit(state, self.params)
+
+    def run(
+        self,
+        state: TrainState,
+        n_generations: int,
+        callback: Callable[[TrainState, dict], Any] | None = None,
+    ) -> tuple[TrainState, dict[str, np.ndarray]]:
+        """Run ``n_generations`` in compiled chunks; ``callback(state, chunk_history)`` after each."""
+        if n_generations < 0:
+            raise ValueError(f"n_generations must be >= 0, got {n_generations}")
+        pieces: list[dict[str, np.ndarray]] = []
+        remaining = n_generations
+        while remaining > 0:
+            n_active = min(self.chunk, remaining)
+            state, metrics = self._chunk_jit(state, self.params, jnp.int32(n_active))
+            metrics = jax.device_get(metrics)
+            piece = {k: np.asarray(v)[:n_active] for k, v in metrics.items()}
+            pieces.append(piece)
+            remaining -= n_active
+            if callback is not None:
+                callback(state, piece)
+        if not pieces:
+            return state, {}
+        history = {k: np.concatenate([p[k] for p in pieces]) for k in pieces[0]}
+        return state, history
+
+    def replicate(self, keys: Array, n_generations: int) -> tuple[TrainState, dict[str, np.ndarray]]:
+        """Independent replications, one per key, run together: ``vmap`` of init + scan.
+
+        Returns the final states (leaves with a leading replication axis) and the
+        history as arrays [n_replications, n_generations]. One compiled call.
+        """
+        if n_generations < 1:
+            raise ValueError(f"n_generations must be >= 1, got {n_generations}")
+        fn = self._replicate_cache.get(n_generations)
+        if fn is None:
+
+            def one(key, params):
+                state = self.init(key)
+                return jax.lax.scan(lambda c, _: self._generation(c, params), state, None, length=n_generations)
+
+            fn = jax.jit(jax.vmap(one, in_axes=(0, None)))
+            self._replicate_cache[n_generations] = fn
+        states, metrics = fn(keys, self.params)
+        return states, {k: np.asarray(v) for k, v in jax.device_get(metrics).items()}
+
+    @property
+    def compiled_chunks(self) -> int:
+        """Executables compiled for the chunk function (1 after any number of runs)."""
+        return self._chunk_jit._cache_size()
+
+    def best(self, state: TrainState) -> tuple[np.ndarray, float]:
+        theta, fitness = self.strategy.best(state.strategy_state)
+        return np.asarray(theta), float(fitness)
+
+    def generations_for_budget(self, evaluations: int) -> int:
+        """Generations that spend (at most) ``evaluations`` candidate evaluations."""
+        return math.floor(evaluations / self.strategy.evals_per_generation)

@@ -1,0 +1,103 @@
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from evojax_swarm import Trainer, make_strategy, make_task
+from evojax_swarm.tasks.base import Evaluation, Evaluator
+
+
+class _Recorder(Evaluator):
+    """Fitness = first coordinate; the team is two candidates; trials add the trial index."""
+
+    @property
+    def dim(self):
+        return 2
+
+    @property
+    def team_size(self):
+        return 2
+
+    def evaluate(self, key, thetas):
+        assert thetas.shape == (2, 2)
+        noise = jax.random.uniform(key, ())
+        return Evaluation(fitness=thetas[:, 0] + noise, components={"x1": thetas[:, 1]})
+
+
+def test_evaluate_vmaps_teams_and_trials_and_aggregates():
+    strategy = make_strategy("pso", dim=2, pop_size=6)
+    for how in ("mean", "min"):
+        trainer = Trainer(strategy, _Recorder(), n_trials=3, aggregate=how)
+        thetas = jnp.arange(12.0).reshape(6, 2)
+        key = jax.random.key(0)
+        fitness, comps, _ = jax.jit(trainer.evaluate)(key, thetas)
+        keys = jax.random.split(key, (3, 3))
+        noise = np.array([[float(jax.random.uniform(keys[t, r], ())) for r in range(3)] for t in range(3)])
+        agg = noise.mean(1) if how == "mean" else noise.min(1)
+        expected = thetas[:, 0] + np.repeat(agg, 2)
+        np.testing.assert_allclose(fitness, expected, rtol=1e-6)
+        np.testing.assert_allclose(comps["x1"], thetas[:, 1])
+
+
+def test_team_size_must_divide_population():
+    with pytest.raises(ValueError, match="team size"):
+        Trainer(make_strategy("pso", dim=2, pop_size=5), _Recorder())
+
+
+def test_counts_evaluations_and_episodes():
+    strategy = make_strategy("noise_resistant_pso", dim=2, pop_size=6)
+    trainer = Trainer(strategy, _Recorder(), n_trials=4, chunk=3)
+    state, hist = trainer.run(trainer.init(jax.random.key(0)), 5)
+    assert int(state.evaluations) == 5 * 12  # ask returns 2 x pop rows
+    assert int(state.episodes) == 5 * 6 * 4  # 6 teams of 2, 4 trials each
+    assert list(hist["evaluations"]) == [12 * g for g in range(1, 6)]
+
+
+def test_task_neighbourhoods_reach_pso():
+    class _WithNeighbours(_Recorder):
+        def evaluate(self, key, thetas):
+            ev = super().evaluate(key, thetas)
+            return Evaluation(ev.fitness, ev.components, {"neighbours": jnp.eye(2, dtype=bool)})
+
+    trainer = Trainer(make_strategy("pso", dim=2, pop_size=6, topology="given"), _WithNeighbours())
+    state, _ = trainer.generation(trainer.init(jax.random.key(0)))
+    nb = np.asarray(state.strategy_state.neighbours)
+    np.testing.assert_array_equal(nb, np.eye(6, dtype=bool))
+
+
+SHARDING_SCRIPT = textwrap.dedent(
+    """
+    import json, sys
+    import jax, numpy as np
+    from evojax_swarm import Trainer, make_strategy, make_task, STRATEGIES
+    assert len(jax.devices()) == 4, jax.devices()
+    out = {}
+    for name in sorted(STRATEGIES):
+        res = []
+        for devices in (jax.devices()[:1], jax.devices()):
+            s = make_strategy(name, dim=6)
+            t = Trainer(s, make_task("rastrigin", dim=6, noise_std=0.3), n_trials=2, chunk=3, devices=devices)
+            assert (t.mesh is not None) == (len(devices) > 1), name
+            st, h = t.run(t.init(jax.random.key(7)), 6)
+            theta, best = t.best(st)
+            res.append(np.concatenate([h["fitness_mean"], h["best_so_far"], theta]))
+        # XLA may vectorize a partitioned loop differently, so equal up to f32 rounding
+        out[name] = float(np.max(np.abs(res[0] - res[1]) / (1.0 + np.abs(res[0]))))
+    print(json.dumps(out))
+    """
+)
+
+
+def test_sharded_population_matches_one_device(tmp_path):
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
+    proc = subprocess.run([sys.executable, "-c", SHARDING_SCRIPT], capture_output=True, text=True, env=env,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert len(result) >= 5 and all(err < 1e-5 for err in result.values()), result
