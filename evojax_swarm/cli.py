@@ -76,7 +76,11 @@ def _cmd_run(args) -> int:
     bar = tqdm(total=total, unit="gen", dynamic_ncols=True, file=sys.stderr, disable=args.quiet,
                desc=exp.config["name"])
     if resume_ckpt is not None:
-        bar.update(int(checkpoint.read_meta(resume_ckpt)["generation"]))
+        try:
+            bar.update(int(checkpoint.read_meta(resume_ckpt)["generation"]))
+        except checkpoint.CheckpointError as e:
+            bar.close()
+            raise _Exit(str(e)) from None
 
     def progress(last):
         bar.update(int(last["n"]))

@@ -206,8 +206,11 @@ class Trainer:
         )
         metrics = {"generation": new.generation, "evaluations": new.evaluations, "episodes": new.episodes}
         metrics.update(_finite_stats(raw_fitness))
-        _, best_fitness = strategy.best(sstate)
+        best_theta, best_fitness = strategy.best(sstate)
         metrics["best_so_far"] = best_fitness
+        true_fitness = getattr(self.task, "true_fitness", None)
+        if true_fitness is not None:  # noisy benchmark tasks know the noise-free value
+            metrics["best_so_far_true"] = true_fitness(best_theta[None])[0]
         i_best = jnp.argmax(fitness)
         for name, value in components.items():
             metrics[f"mean/{name}"] = jnp.mean(value)

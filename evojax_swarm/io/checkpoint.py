@@ -68,8 +68,11 @@ def _fsync_dir(directory: Path) -> None:
 
 
 def read_meta(path: str | os.PathLike) -> dict:
-    with np.load(path) as data:
-        return json.loads(bytes(data["__header__"]).decode())["meta"]
+    try:
+        with np.load(path) as data:
+            return json.loads(bytes(data["__header__"]).decode())["meta"]
+    except Exception as e:  # a torn or foreign file
+        raise CheckpointError(f"unreadable checkpoint {path}: {e}") from None
 
 
 def load(path: str | os.PathLike, template: Any) -> tuple[Any, dict]:
