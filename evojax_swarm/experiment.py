@@ -45,7 +45,7 @@ import numpy as np
 
 from evojax_swarm import struct
 from evojax_swarm.io import checkpoint, metrics as metrics_io, plots
-from evojax_swarm.policies import POLICIES
+from evojax_swarm.policies import POLICIES, Policy
 from evojax_swarm.strategies import STRATEGIES
 from evojax_swarm.tasks import TASKS
 from evojax_swarm.trainer import Trainer
@@ -301,13 +301,16 @@ def build(raw: dict, devices=None) -> Experiment:
 
     resolved = dict(cfg)
     resolved["task"] = {"name": task_name, **_public_fields(task, exclude=("policy",))}
-    if policy is not None:
-        resolved["policy"] = {"name": policy_name, **_public_fields(task.policy)}
+    task_policy = getattr(task, "policy", None)
+    if isinstance(task_policy, Policy):
+        pname = next(n for n, c in POLICIES.items() if type(task_policy) is c)
+        fixed = tuple(getattr(task_factory, "policy_fixes", ()))
+        resolved["policy"] = {"name": pname, **_public_fields(task_policy, exclude=fixed)}
     resolved["strategy"] = {"name": strat_name, **_public_fields(strategy, exclude=("dim",)),
                             **_public_fields(sparams)}
     resolved["trainer"] = {"n_trials": trainer.n_trials, "aggregate": trainer.aggregate,
                            "common_trials": trainer.common_trials}
-    return Experiment(resolved, task, policy and task.policy, strategy, trainer)
+    return Experiment(resolved, task, task_policy, strategy, trainer)
 
 
 def _public_fields(obj: Any, exclude: tuple[str, ...] = ()) -> dict:

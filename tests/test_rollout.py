@@ -1,0 +1,96 @@
+"""The episode loop and the team mapping, on a toy task with a hand-computable answer."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from evojax_swarm import Trainer, experiment, make_strategy
+from evojax_swarm.rollout import EpisodeTask, rollout
+from evojax_swarm.tasks.base import TASKS, register_task
+
+
+@dataclasses.dataclass(frozen=True)
+class Walkers(EpisodeTask):
+    """Robots on a line move by their (linear) policy output each step; fitness = final x."""
+
+    n_agents: int = 3
+    n_steps: int = 4
+
+    @property
+    def obs_dim(self):
+        return 1
+
+    @property
+    def act_dim(self):
+        return 1
+
+    def reset(self, key):
+        return {"x": jnp.zeros(self.n_agents)}
+
+    def observe(self, key, world):
+        return jnp.ones((self.n_agents, 1))
+
+    def step(self, key, world, actions):
+        return {"x": world["x"] + actions[:, 0]}
+
+    def init_score(self, world):
+        return jnp.zeros(())
+
+    def score(self, score, world, new_world, actions):
+        return score + 1.0  # counts the steps scored
+
+    def finalize(self, score, world):
+        fit = world["x"].mean() if not self.heterogeneous else world["x"]
+        fit = jnp.broadcast_to(fit, (self.team_size,))
+        return fit, {"steps": jnp.broadcast_to(score, (self.team_size,))}
+
+
+def _linear(**kw):
+    return Walkers(policy=("perceptron", {"activation": "linear"}), **kw)
+
+
+def test_homogeneous_clones_the_genome():
+    task = _linear()
+    assert task.dim == 2 and task.team_size == 1
+    theta = jnp.array([[0.5, 0.25]])  # w, b: every robot moves 0.75 per step
+    fit, comps, traj = jax.jit(lambda k, t: rollout(task, k, t, record_every=2))(jax.random.key(0), theta)
+    np.testing.assert_allclose(fit, [4 * 0.75])
+    np.testing.assert_allclose(comps["steps"], [4.0])
+    np.testing.assert_allclose(traj["x"], [[1.5] * 3, [3.0] * 3])
+
+
+def test_heterogeneous_gives_each_robot_its_candidate():
+    task = _linear(heterogeneous=True)
+    assert task.team_size == 3
+    thetas = jnp.array([[1.0, 0.0], [0.0, 2.0], [-1.0, 0.0]])
+    fit, _, _ = rollout(task, jax.random.key(0), thetas)
+    np.testing.assert_allclose(fit, [4.0, 8.0, -4.0])
+
+
+def test_episode_tasks_train_through_the_trainer():
+    task = _linear(heterogeneous=True)
+    trainer = Trainer(make_strategy("pso", dim=task.dim, pop_size=6), task, n_trials=2, chunk=3)
+    state, hist = trainer.run(trainer.init(jax.random.key(0)), 6)
+    assert trainer.compiled_chunks == 1
+    assert hist["fitness_best"][-1] > hist["fitness_best"][0]
+    assert int(state.episodes) == 6 * 2 * 2
+
+
+def test_scenario_builds_a_policy_and_resolves_it():
+    if "test_walkers" not in TASKS:
+        register_task("test_walkers")(Walkers)
+    raw = {"task": {"name": "test_walkers", "n_steps": 3}, "policy": {"name": "perceptron", "activation": "tanh"},
+           "strategy": {"name": "openai_es"}}
+    exp = experiment.build(raw)
+    assert exp.task.policy.activation == "tanh" and exp.strategy.dim == 2
+    assert exp.config["policy"] == {"name": "perceptron", "activation": "tanh"}
+    assert experiment.build(exp.config).config == exp.config  # the resolved config round-trips
+    bad = {**raw, "policy": {"name": "perceptron", "n_inputs": 5}}
+    try:
+        experiment.build(bad)
+    except experiment.ConfigError as e:
+        assert "policy.n_inputs" in str(e)
+    else:
+        raise AssertionError("n_inputs is the task's to set")
