@@ -72,6 +72,7 @@ def _cmd_run(args) -> int:
 
     from tqdm import tqdm
 
+    print(f"run directory: {out}", file=sys.stderr)
     total = exp.config["generations"]
     bar = tqdm(total=total, unit="gen", dynamic_ncols=True, file=sys.stderr, disable=args.quiet,
                desc=exp.config["name"])
@@ -89,7 +90,6 @@ def _cmd_run(args) -> int:
             f"evals/s {_fmt(last['evals_per_s'])}"
         )
 
-    print(f"run directory: {out}", file=sys.stderr)
     try:
         summary = experiment.run(exp, out, resume_from=resume_ckpt, progress=progress)
     finally:
