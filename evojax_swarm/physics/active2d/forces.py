@@ -1,0 +1,146 @@
+"""Soft-disc repulsion between overlapping discs.
+
+Ben Zion et al. (2023) simulate "Brownian dynamics of active soft discs"
+(Materials and Methods); the force ``F`` of eq. 1 on disc ``i`` is the sum of
+harmonic contact forces::
+
+    F_ij = k_rep * (R_i + R_j - d_ij) * (r_i - r_j) / d_ij     when d_ij < R_i + R_j
+
+(``k (2R - d)`` for equal discs). The law is written for one pair
+(:func:`pair_force`) and lifted with ``vmap``; two paths find the pairs:
+
+* :func:`grid_contact_forces`: the fixed-capacity cell grid of :mod:`.grid`,
+  ``O(n * 9 * capacity)``, returning the grid's ``overflow`` flag;
+* :func:`dense_contact_forces`: all ``n^2`` pairs, for tests and small swarms.
+
+Discs not ``in_play`` (fallen into a hole) neither push nor are pushed. Two
+discs at exactly the same point have no separation direction and exert nothing.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from .grid import CellGrid, block_starts, build_cells, candidates, gather_block
+
+Array = jax.Array
+
+__all__ = [
+    "pair_force",
+    "grid_contact_forces",
+    "dense_contact_forces",
+    "grid_contacts",
+    "dense_contacts",
+]
+
+# Where empty slots of the cell table live: far from everything, of zero size.
+_FAR = 1e6
+
+
+def _pair_xy(sep_x, sep_y, contact, k_rep):
+    """Force of one pair from its separation ``r_i - r_j`` and contact distance
+    ``R_i + R_j``, componentwise (no length-2 reductions: XLA's CPU code for those
+    is slow)."""
+    d2 = sep_x * sep_x + sep_y * sep_y
+    touching = (d2 < contact * contact) & (d2 > 0)
+    # k (R_i + R_j - d) / d, with one rsqrt; the where keeps NaN discs from leaking
+    c = k_rep * (contact * jax.lax.rsqrt(jnp.where(touching, d2, 1.0)) - 1.0)
+    return jnp.where(touching, c * sep_x, 0.0), jnp.where(touching, c * sep_y, 0.0)
+
+
+def pair_force(x_i: Array, x_j: Array, r_i: Array, r_j: Array, k_rep: Array) -> Array:
+    """Force ``f32[2]`` of disc j on disc i (zero unless they overlap)."""
+    sep = x_i - x_j
+    return jnp.stack(_pair_xy(sep[0], sep[1], r_i + r_j, k_rep))
+
+
+def _overlaps(x_i, x_j, r_i, r_j):
+    sep = x_i - x_j
+    return jnp.sum(sep * sep) < (r_i + r_j) ** 2
+
+
+def _cutoff_exceeded(grid: CellGrid, radius: Array, in_play: Array) -> Array:
+    # The grid only sees pairs in adjacent cells: a cell must span the largest R_i + R_j.
+    return 2.0 * jnp.max(jnp.where(in_play, radius, 0.0), initial=0.0) > grid.cell_size
+
+
+def _default_batch(n: int) -> int:
+    # On CPU, chunks of discs keep the [chunk, 9 * capacity] temporaries in cache
+    # (2x faster at n = 8192 on a 2-core Xeon); accelerators take all discs at once.
+    return min(n, 512) if jax.default_backend() == "cpu" else n
+
+
+def grid_contacts(grid: CellGrid, position: Array, radius: Array, in_play: Array):
+    """Candidates ``int32[n, m]`` and which of them overlap ``bool[n, m]`` (grid path),
+    plus ``overflow: bool[]`` (a cell over capacity, or discs larger than a cell)."""
+    n = position.shape[0]
+    cells = build_cells(grid, position, in_play)
+    cand = candidates(grid, cells)
+    pos = jnp.concatenate([position, jnp.zeros((1, 2), position.dtype)], axis=0)
+    rad = jnp.concatenate([radius, jnp.zeros((1,), radius.dtype)], axis=0)
+    me = jnp.arange(n, dtype=jnp.int32)[:, None]
+    valid = (cand != me) & (cand < n) & in_play[:, None]
+    touch = jax.vmap(jax.vmap(_overlaps, (None, 0, None, 0)))(position, pos[cand], radius, rad[cand])
+    overflow = cells.overflow | _cutoff_exceeded(grid, radius, in_play)
+    return cand, valid & touch, overflow
+
+
+def dense_contacts(position: Array, radius: Array, in_play: Array) -> Array:
+    """``bool[n, n]``: discs i and j overlap (all pairs; i != j, both in play)."""
+    n = position.shape[0]
+    touch = jax.vmap(jax.vmap(_overlaps, (None, 0, None, 0)), (0, None, 0, None))(
+        position, position, radius, radius
+    )
+    both = in_play[:, None] & in_play[None, :]
+    return touch & both & ~jnp.eye(n, dtype=bool)
+
+
+def _force_on_one(x_i, r_i, x_j, y_j, r_j, k_rep):
+    """Sum of the pair forces on one disc from candidates ``x_j, y_j, r_j: f32[m]``."""
+    fx, fy = jax.vmap(_pair_xy, (0, 0, 0, None))(x_i[0] - x_j, x_i[1] - y_j, r_i + r_j, k_rep)
+    return jnp.stack([jnp.sum(fx), jnp.sum(fy)])
+
+
+def grid_contact_forces(
+    grid: CellGrid,
+    position: Array,
+    radius: Array,
+    in_play: Array,
+    k_rep: Array,
+    *,
+    batch_size: int | None = None,
+) -> tuple[Array, Array]:
+    """Contact forces ``f32[n, 2]`` through the cell grid, and ``overflow: bool[]``.
+
+    ``overflow`` is True when some pair may have been missed: a cell held more than
+    ``grid.capacity`` discs, or a disc in play is larger than half a cell.
+    ``batch_size`` discs are handled at a time (default: 512 on CPU, all elsewhere).
+    A disc's own slot is skipped because its separation is exactly zero.
+    """
+    n = position.shape[0]
+    cells = build_cells(grid, position, in_play)
+    # per-slot data in the table's layout, structure of arrays: x, y, radius
+    data = jnp.concatenate([position.T, radius[None, :]], axis=0)
+    data = jnp.concatenate([data, jnp.array([[_FAR], [_FAR], [0.0]], data.dtype)], axis=1)
+    slots = data[:, cells.table.reshape(-1)]
+    starts = block_starts(grid, cells.coords)
+
+    def one(args):
+        x_i, r_i, start = args
+        x_j, y_j, r_j = gather_block(grid, slots, start)
+        return _force_on_one(x_i, r_i, x_j, y_j, r_j, k_rep)
+
+    batch = _default_batch(n) if batch_size is None else batch_size
+    force = jax.lax.map(one, (position, radius, starts), batch_size=batch)
+    force = jnp.where(in_play[:, None], force, 0.0)
+    return force, cells.overflow | _cutoff_exceeded(grid, radius, in_play)
+
+
+def dense_contact_forces(position: Array, radius: Array, in_play: Array, k_rep: Array) -> Array:
+    """Contact forces ``f32[n, 2]`` from all ``n^2`` pairs (exact; for tests)."""
+    # out-of-play discs are moved far away and shrunk, so they touch nothing
+    x = jnp.where(in_play[:, None], position, _FAR)
+    r = jnp.where(in_play, radius, 0.0)
+    force = jax.vmap(_force_on_one, (0, 0, None, None, None, None))(x, r, x[:, 0], x[:, 1], r, k_rep)
+    return jnp.where(in_play[:, None], force, 0.0)

@@ -1,0 +1,112 @@
+"""The cell grid finds exactly the pairs and forces of the all-pairs path, and
+reports, never hides, what it cannot hold."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from evojax_swarm import struct
+from evojax_swarm.physics import active2d as a
+
+R = 0.024
+K_REP = 25.0
+
+
+def _random_discs(seed, n, packing, polydisperse=True):
+    """Uniformly random centres (overlaps allowed) in a square of the given
+    packing fraction, plus a few discs outside the grid region and out of play."""
+    rng = np.random.default_rng(seed)
+    radius = R * (rng.uniform(0.7, 1.0, n) if polydisperse else np.ones(n))
+    side = np.sqrt(np.sum(np.pi * radius**2) / packing)
+    pos = rng.uniform(0, side, (n, 2))
+    pos[:3] = [[-0.5 * R, 0.3 * side], [side + 0.2 * R, side + 0.1 * R], [0.5 * side, -3 * R]]
+    in_play = rng.uniform(size=n) > 0.05
+    return (jnp.asarray(pos, jnp.float32), jnp.asarray(radius, jnp.float32), jnp.asarray(in_play), side)
+
+
+def _grid(side, capacity):
+    return a.CellGrid.covering((0.0, 0.0), (side, side), 2 * R, capacity)
+
+
+@pytest.mark.parametrize("packing", [0.1, 0.4, 0.6, 0.8])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_grid_and_dense_find_the_same_pairs_and_forces(packing, seed):
+    pos, rad, in_play, side = _random_discs(seed, 700, packing)
+    probe = _grid(side, 1)
+    grid = _grid(side, a.required_capacity(probe, pos, in_play))
+
+    cand, touching, overflow = jax.jit(a.grid_contacts, static_argnums=0)(grid, pos, rad, in_play)
+    assert not bool(overflow)
+    dense = np.asarray(a.dense_contacts(pos, rad, in_play))
+    cand, touching = np.asarray(cand), np.asarray(touching)
+    grid_pairs = {(i, int(j)) for i in range(len(pos)) for j in cand[i][touching[i]]}
+    dense_pairs = set(zip(*np.nonzero(dense)))
+    assert grid_pairs == {(int(i), int(j)) for i, j in dense_pairs}
+    assert len(grid_pairs) > 0
+
+    f_grid, overflow = jax.jit(a.grid_contact_forces, static_argnums=0)(grid, pos, rad, in_play, K_REP)
+    f_dense = a.dense_contact_forces(pos, rad, in_play, K_REP)
+    assert not bool(overflow)
+    np.testing.assert_allclose(np.asarray(f_grid), np.asarray(f_dense), atol=2e-5 * K_REP * R, rtol=1e-5)
+    # Newton's third law: contact forces sum to zero
+    assert np.abs(np.asarray(f_grid).sum(0)).max() < 1e-3 * K_REP * R
+
+
+def test_chunked_and_unchunked_grid_agree():
+    pos, rad, in_play, side = _random_discs(3, 600, 0.5)
+    grid = _grid(side, 12)
+    f_all, _ = a.grid_contact_forces(grid, pos, rad, in_play, K_REP, batch_size=600)
+    f_chunks, _ = a.grid_contact_forces(grid, pos, rad, in_play, K_REP, batch_size=128)
+    np.testing.assert_allclose(np.asarray(f_all), np.asarray(f_chunks), atol=1e-6)
+
+
+def test_pair_force_is_harmonic():
+    f = a.pair_force(jnp.array([0.04, 0.0]), jnp.array([0.0, 0.0]), R, R, K_REP)
+    np.testing.assert_allclose(np.asarray(f), [K_REP * (2 * R - 0.04), 0.0], rtol=1e-6)
+    assert np.all(np.asarray(a.pair_force(jnp.array([0.05, 0.0]), jnp.zeros(2), R, R, K_REP)) == 0)
+
+
+def test_overflow_is_flagged_when_capacity_is_too_small():
+    pos, rad, in_play, side = _random_discs(4, 500, 0.8)
+    needed = a.required_capacity(_grid(side, 1), pos, in_play)
+    assert needed > 2
+    for capacity, expect in [(needed - 1, True), (needed, False)]:
+        grid = _grid(side, capacity)
+        _, overflow = a.grid_contact_forces(grid, pos, rad, in_play, K_REP)
+        assert bool(overflow) is expect
+        assert bool(a.grid_contacts(grid, pos, rad, in_play)[2]) is expect
+        assert bool(a.build_cells(grid, pos, in_play).overflow) is expect
+
+
+def test_discs_larger_than_a_cell_are_flagged():
+    pos, rad, in_play, side = _random_discs(5, 100, 0.1, polydisperse=False)
+    grid = a.CellGrid.covering((0.0, 0.0), (side, side), 1.5 * R, 16)  # cell < 2R
+    assert bool(a.grid_contact_forces(grid, pos, rad, in_play, K_REP)[1])
+
+
+def test_overflow_is_sticky_in_the_world():
+    n = 64
+    pos = a.hex_positions(n, 1.6 * R)  # compressed: several centres per cell
+    spec = a.make_spec(n, ((-1.0, -1.0), (1.0, 1.0)), capacity=1, run_and_tumble=False)
+    params = a.make_params(a.make_bodies(n, v0=0.0, rot_diffusion=0.0))
+    world = a.init_world(jax.random.key(0), spec, params, pos)
+    assert not bool(world.overflow)
+    step = jax.jit(a.step)
+    world = step(jax.random.key(1), world, params)
+    assert bool(world.overflow)
+    # spread the discs out: the grid is fine again, but the run stays marked invalid
+    world = struct.replace(world, position=jnp.asarray(a.hex_positions(n, 4 * R)))
+    assert not bool(a.build_cells(spec.grid, world.position, ~world.fallen).overflow)
+    world = step(jax.random.key(2), world, params)
+    assert bool(world.overflow)
+
+
+def test_nan_disc_does_not_poison_its_neighbours():
+    pos, rad, in_play, side = _random_discs(6, 200, 0.5)
+    in_play = jnp.ones_like(in_play)
+    grid = _grid(side, 16)
+    f_ok, _ = a.grid_contact_forces(grid, pos, rad, in_play, K_REP)
+    f_nan, _ = a.grid_contact_forces(grid, pos.at[10].set(jnp.nan), rad, in_play, K_REP)
+    others = np.arange(len(pos)) != 10
+    assert np.all(np.isfinite(np.asarray(f_nan)[others]))
