@@ -94,9 +94,11 @@ def _cmd_run(args) -> int:
         summary = experiment.run(exp, out, resume_from=resume_ckpt, progress=progress)
     finally:
         bar.close()
-    line = ", ".join(f"{k} {_fmt(v)}" for k, v in summary.items() if k != "scenario")
+    line = ", ".join(f"{k} {_fmt(v)}" for k, v in summary.items() if k not in ("scenario", "pictures"))
     print(f"{summary['scenario']}: {line}")
     print(f"wrote {out}/ (config.toml, metrics.jsonl, checkpoints/, best_genome.npy, fitness.png)")
+    for picture in summary.get("pictures", []):
+        print(f"wrote {picture}")
     return 0
 
 

@@ -421,4 +421,8 @@ def run(
     (out_dir / "best.json").write_text(json.dumps({**summary, "theta": theta.tolist()}, indent=2) + "\n")
     if rows:
         plots.fitness_curve(rows, out_dir / "fitness.png", title=cfg["name"])
+    # Tasks that can draw themselves show the best controller at work.
+    render = getattr(exp.task, "render_best", None)
+    if render is not None:
+        summary["pictures"] = [str(p) for p in render(out_dir, jax.numpy.asarray(theta), jax.random.key(cfg["seed"]))]
     return summary
