@@ -65,10 +65,11 @@ def test_task_neighbourhoods_reach_pso():
             ev = super().evaluate(key, thetas)
             return Evaluation(ev.fitness, ev.components, {"neighbours": jnp.eye(2, dtype=bool)})
 
-    trainer = Trainer(make_strategy("pso", dim=2, pop_size=6, topology="given"), _WithNeighbours())
-    state, _ = trainer.generation(trainer.init(jax.random.key(0)))
-    nb = np.asarray(state.strategy_state.neighbours)
-    np.testing.assert_array_equal(nb, np.eye(6, dtype=bool))
+    for name in ("pso", "noise_resistant_pso"):
+        trainer = Trainer(make_strategy(name, dim=2, pop_size=6, topology="given"), _WithNeighbours())
+        state, _ = trainer.generation(trainer.init(jax.random.key(0)))
+        nb = np.asarray(state.strategy_state.neighbours)
+        np.testing.assert_array_equal(nb, np.eye(6, dtype=bool))
 
 
 SHARDING_SCRIPT = textwrap.dedent(

@@ -125,6 +125,10 @@ class NoiseResistantPSO(PSO):
         del feedback
         pop = self.pop_size
         given = neighbours is not None
+        if given and neighbours.shape == (2 * pop, 2 * pop):
+            # A task's neighbourhoods cover every row asked for; the particles
+            # are the first pop rows (where they moved to), the rest re-scores.
+            neighbours = neighbours[:pop, :pop]
         neighbours = self._neighbours(state, neighbours)
         fitness = sanitize_fitness(fitness)
         positions, new_score, re_score = genomes[:pop], fitness[:pop], fitness[pop:]
