@@ -3,5 +3,6 @@
 from evojax_swarm.tasks.base import TASKS, Evaluation, Evaluator, make_task, register_task
 from evojax_swarm.tasks import functions  # noqa: F401  (registers sphere, rastrigin, rosenbrock)
 from evojax_swarm.tasks import khepera  # noqa: F401  (registers khepera_obstacle_avoidance)
+from evojax_swarm.tasks import khepera_aggregation  # noqa: F401  (registers khepera_aggregation)
 
 __all__ = ["TASKS", "Evaluation", "Evaluator", "make_task", "register_task"]

@@ -288,3 +288,9 @@ class KheperaObstacleAvoidance(EpisodeTask):
         else:
             nb = radius_neighbours(position, self.comm_radius)
         return Evaluation(fitness=fitness, components=components, aux={"neighbours": nb})
+
+    def render_best(self, out_dir, theta, key):
+        """Top view of one episode of the best controller (on every learning robot)."""
+        from evojax_swarm.tasks.khepera_aggregation import render_trajectories  # imports this module
+
+        return render_trajectories(self, out_dir, theta, key, f"{self.name}_best.png")
