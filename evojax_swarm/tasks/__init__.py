@@ -2,6 +2,7 @@
 
 from evojax_swarm.tasks.base import TASKS, Evaluation, Evaluator, make_task, register_task
 from evojax_swarm.tasks import functions  # noqa: F401  (registers sphere, rastrigin, rosenbrock)
+from evojax_swarm.tasks import morphobots  # noqa: F401  (registers phototaxis)
 from evojax_swarm.tasks import khepera  # noqa: F401  (registers khepera_obstacle_avoidance)
 from evojax_swarm.tasks import khepera_aggregation  # noqa: F401  (registers khepera_aggregation)
 

@@ -1,0 +1,316 @@
+"""Swarm-bot formations: s-bots linked into lines, squares, stars, or around an object.
+
+Baldassarre et al. 2006 (IEEE TSMC-B), §II-C and §IV: the evolution uses a line of
+four s-bots with rigid links (Fig. 3); the generalization tests use a line of six,
+a square of four and a "star" of eight (Fig. 13), semi-rigid links (a loosely
+closed gripper that pivots on the gripping point, §IV-E) and four s-bots linked to
+a passive cylindrical object (Fig. 17).
+
+A :class:`Formation` is pure geometry (turret centres and which s-bot grips which);
+:func:`build` turns it into one MJCF document and a compiled ``mujoco.MjModel`` with
+the index tables the task needs (:class:`SwarmModel`). Links join turrets (the gripper grips the *turret* of the neighbour):
+
+- ``rigid`` (default): the paper's "rigid joint between the two bodies" made exact:
+  every turret (and the object) is part of one rigid body with one free joint, and
+  each chassis hangs from its turret on the motorized hinge. Compared with welds
+  this halves the degrees of freedom of a line of four (18 instead of 36) and
+  removes the 6 constraint rows of every link, which is most of the MJX cost;
+- ``weld``: the same links as MuJoCo ``weld`` equalities between free s-bots (soft
+  constraints; kept to check ``rigid`` against);
+- ``semirigid``: a ``connect`` (ball-and-socket) at the gripping point on the
+  perimeter of the gripped turret, so that linked s-bots pivot about it; turrets then
+  collide with each other (cylinder-cylinder contacts), which bounds the pivoting.
+
+With rigid or welded links the turrets never touch, so robot-robot contacts are
+pruned entirely: the only contacts are the 4 sphere-plane contacts of each s-bot
+(plus the object's cylinder-plane contact).
+
+The Star 8 layout is our reading of Fig. 13(b): a square of four with one more s-bot
+gripped on the outer diagonal of each of them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+
+import mujoco
+import numpy as np
+
+from evojax_swarm.physics.mjx.sbot import (
+    BODY,
+    GROUND,
+    SBotGeometry,
+    sbot_actuator_xml,
+    sbot_xml,
+    sbot_sensor_xml,
+)
+
+__all__ = [
+    "Formation",
+    "SwarmModel",
+    "line",
+    "square",
+    "star",
+    "around_object",
+    "make_formation",
+    "FORMATIONS",
+    "build",
+    "swarm_mjcf",
+]
+
+LINKS = ("rigid", "weld", "semirigid")
+
+
+@dataclasses.dataclass(frozen=True)
+class Formation:
+    """Turret centres (m, floor plane) and links ``(gripping, gripped)``.
+
+    ``object_radius`` > 0 adds a passive cylinder at the origin; links whose gripped
+    index is ``-1`` grip the object instead of an s-bot.
+    """
+
+    name: str
+    positions: tuple[tuple[float, float], ...]
+    links: tuple[tuple[int, int], ...]
+    object_radius: float = 0.0
+    object_mass: float = 0.1
+    object_half_height: float = 0.04
+
+    @property
+    def n_robots(self) -> int:
+        return len(self.positions)
+
+    @property
+    def has_object(self) -> bool:
+        return self.object_radius > 0
+
+
+def _spacing(geometry: SBotGeometry, gap: float) -> float:
+    return 2 * geometry.turret_radius + gap
+
+
+def line(n: int = 4, gap: float = 0.02, geometry: SBotGeometry = SBotGeometry()) -> Formation:
+    """``n`` s-bots in a row along x, each gripping the next (Fig. 3)."""
+    if n < 1:
+        raise ValueError(f"a line needs n >= 1, got {n}")
+    s = _spacing(geometry, gap)
+    xs = (np.arange(n) - (n - 1) / 2) * s
+    return Formation(f"line{n}", tuple((float(x), 0.0) for x in xs), tuple((i, i + 1) for i in range(n - 1)))
+
+
+def square(gap: float = 0.02, geometry: SBotGeometry = SBotGeometry()) -> Formation:
+    """Four s-bots on the corners of a square, gripping around the ring (Fig. 13a)."""
+    h = _spacing(geometry, gap) / 2
+    pos = ((-h, -h), (h, -h), (h, h), (-h, h))
+    return Formation("square4", pos, ((0, 1), (1, 2), (2, 3), (3, 0)))
+
+
+def star(gap: float = 0.02, geometry: SBotGeometry = SBotGeometry()) -> Formation:
+    """Eight s-bots: a square of four, each gripped by one more on its outer diagonal (Fig. 13b)."""
+    s = _spacing(geometry, gap)
+    h = s / 2
+    core = [(-h, -h), (h, -h), (h, h), (-h, h)]
+    arms = []
+    for x, y in core:
+        d = s / math.sqrt(2)
+        arms.append((x + math.copysign(d, x), y + math.copysign(d, y)))
+    links = ((0, 1), (1, 2), (2, 3), (3, 0)) + tuple((4 + k, k) for k in range(4))
+    return Formation("star8", tuple(core + arms), links)
+
+
+def around_object(
+    n: int = 4,
+    object_radius: float = 0.1,
+    gap: float = 0.02,
+    object_mass: float = 0.1,
+    geometry: SBotGeometry = SBotGeometry(),
+) -> Formation:
+    """``n`` s-bots evenly around a passive cylinder, each gripping it (Fig. 17)."""
+    r = object_radius + gap + geometry.turret_radius
+    pos = tuple((r * math.cos(2 * math.pi * k / n), r * math.sin(2 * math.pi * k / n)) for k in range(n))
+    return Formation(f"object{n}", pos, tuple((k, -1) for k in range(n)), object_radius, object_mass)
+
+
+FORMATIONS = {"line": line, "square": square, "star": star, "object": around_object}
+
+
+def make_formation(name: str, n: int | None = None, gap: float = 0.02, geometry: SBotGeometry = SBotGeometry()):
+    """``"line"`` (n s-bots, default 4), ``"square"``, ``"star"``, ``"object"`` (n around it)."""
+    if name == "line":
+        return line(4 if n is None else n, gap, geometry)
+    if name == "square":
+        return square(gap, geometry)
+    if name == "star":
+        return star(gap, geometry)
+    if name == "object":
+        return around_object(4 if n is None else n, gap=gap, geometry=geometry)
+    raise KeyError(f"unknown formation {name!r} (known: {', '.join(FORMATIONS)})")
+
+
+def swarm_mjcf(
+    formation: Formation,
+    geometry: SBotGeometry = SBotGeometry(),
+    links: str = "rigid",
+    timestep: float = 0.01,
+    contact_timeconst: float = 0.04,
+) -> str:
+    """The whole swarm-bot as one MJCF document (all s-bots facing +x at ``qpos0``).
+
+    ``contact_timeconst`` is the contacts' ``solref`` time constant: MuJoCo's default
+    0.02 s is only 2 steps of 10 ms, and the s-bots then hop on their wheels while
+    dragged sideways (vertical speed up to 0.1 m/s, traction std 1.3 N in the pull
+    test); 0.04 s damps that out (0.006 m/s).
+    """
+    if links not in LINKS:
+        raise ValueError(f"links must be one of {LINKS}, got {links!r}")
+    g = geometry
+    zt = g.turret_z
+    pos = np.asarray(formation.positions, dtype=float)
+    n = formation.n_robots
+    bodies, actuators, sensors, equalities = [], [], [], []
+    for i in range(n):
+        actuators.append(sbot_actuator_xml(i, g))
+        sensors.append(sbot_sensor_xml(i))
+    h = formation.object_half_height
+    object_geom = (
+        f'<geom name="object" type="cylinder" size="{formation.object_radius:.6g} {h:.6g}" '
+        f'mass="{formation.object_mass:.6g}" friction="{g.friction:.6g} 0.005 0.0001" condim="3" '
+        f'contype="0" conaffinity="{GROUND}" rgba="0.4 0.5 0.8 1"/>'
+    )
+    if links == "rigid":
+        # One rigid body: the turrets (and the object) welded exactly, no constraint rows.
+        centre = pos.mean(axis=0)
+        parts = [sbot_xml(i, (pos[i, 0] - centre[0], pos[i, 1] - centre[1], 0.0), g, free=False) for i in range(n)]
+        if formation.has_object:
+            parts.append(f"""
+    <body name="object" pos="{-centre[0]:.6g} {-centre[1]:.6g} {h - zt:.6g}">
+      {object_geom}
+    </body>""")
+        bodies.append(f"""
+    <body name="swarmbot" pos="{centre[0]:.6g} {centre[1]:.6g} {zt:.6g}">
+      <freejoint name="swarmbot"/>{''.join(parts)}
+    </body>""")
+    else:
+        bits = BODY if links == "semirigid" else 0
+        for i in range(n):
+            bodies.append(sbot_xml(i, (pos[i, 0], pos[i, 1], zt), g, free=True, turret_contype=bits, turret_conaffinity=bits))
+        if formation.has_object:
+            bodies.append(f"""
+    <body name="object" pos="0 0 {h:.6g}">
+      <freejoint name="object"/>
+      {object_geom}
+    </body>""")
+        for a, b in formation.links:
+            target = "object" if b < 0 else f"turret{b}"
+            if links == "weld":
+                equalities.append(f'    <weld body1="turret{a}" body2="{target}"/>\n')
+                continue
+            centre_b = np.zeros(2) if b < 0 else pos[b]
+            radius_b = formation.object_radius if b < 0 else g.turret_radius
+            direction = centre_b - pos[a]
+            dist = float(np.linalg.norm(direction))
+            anchor = direction / dist * (dist - radius_b)  # on the gripped perimeter, turret-a frame
+            equalities.append(
+                f'    <connect body1="turret{a}" body2="{target}" anchor="{anchor[0]:.6g} {anchor[1]:.6g} 0"/>\n'
+            )
+    equality = f"  <equality>\n{''.join(equalities)}  </equality>\n" if equalities else ""
+    return f"""<mujoco model="swarmbot_{formation.name}_{links}">
+  <compiler angle="degree" autolimits="true"/>
+  <option timestep="{timestep:.6g}" integrator="Euler" cone="pyramidal" solver="Newton" iterations="1" ls_iterations="4">
+    <flag eulerdamp="disable"/>
+  </option>
+  <visual><global offwidth="640" offheight="480"/></visual>
+  <default>
+    <geom solref="{contact_timeconst:.6g} 1"/>
+  </default>
+  <worldbody>
+    <light pos="0 0 3" dir="0 0 -1" directional="true"/>
+    <geom name="floor" type="plane" size="0 0 0.05" friction="{g.friction:.6g} 0.005 0.0001" condim="3" contype="{GROUND}" conaffinity="0" rgba="0.8 0.8 0.75 1"/>
+{''.join(bodies)}
+  </worldbody>
+{equality}  <actuator>
+{''.join(actuators)}  </actuator>
+  <sensor>
+{''.join(sensors)}  </sensor>
+</mujoco>
+"""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SwarmModel:
+    """A compiled swarm-bot and where each s-bot lives in it (host-side, numpy indices).
+
+    Per s-bot arrays have length ``n_robots``; actuators are ``3 i + (0, 1, 2)`` =
+    (left wheel, right wheel, turret), the traction sensor ``sensor_adr[i] + (0, 1, 2)``
+    (chassis frame: front, left, up). ``root_qpos`` are the free joints whose mean
+    ``xy`` is the centroid of the s-bots (the rigid body of a ``rigid`` swarm-bot,
+    otherwise every s-bot's turret).
+    """
+
+    xml: str
+    model: mujoco.MjModel
+    formation: Formation
+    geometry: SBotGeometry
+    links: str
+    root_qpos: np.ndarray  # i32[k]: qpos address (xyz, quat) of the free joints of the s-bots
+    turret_qpos: np.ndarray  # i32[n]: turret-chassis angle (turret relative to chassis)
+    turret_dof: np.ndarray  # i32[n]
+    chassis_body: np.ndarray  # i32[n]
+    turret_body: np.ndarray  # i32[n]
+    traction_site: np.ndarray  # i32[n]
+    sensor_adr: np.ndarray  # i32[n]
+    object_body: int  # -1 without object
+    qpos_rest: np.ndarray  # f64[nq]: qpos0 settled on the floor (0.5 s of C MuJoCo, motors off)
+
+    @property
+    def n_robots(self) -> int:
+        return self.formation.n_robots
+
+
+@functools.lru_cache(maxsize=64)
+def build(
+    formation: Formation,
+    geometry: SBotGeometry = SBotGeometry(),
+    links: str = "rigid",
+    timestep: float = 0.01,
+    contact_timeconst: float = 0.04,
+) -> SwarmModel:
+    """Compile ``formation`` (cached: the same arguments give the same object)."""
+    xml = swarm_mjcf(formation, geometry, links, timestep, contact_timeconst)
+    model = mujoco.MjModel.from_xml_string(xml)
+    n = formation.n_robots
+
+    def ids(kind, names):
+        out = [mujoco.mj_name2id(model, kind, name) for name in names]
+        if min(out) < 0:  # pragma: no cover - a builder bug
+            raise RuntimeError(f"missing {names}")
+        return np.asarray(out, np.int32)
+
+    J, B, S = mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_SITE
+    roots = ids(J, ["swarmbot"] if links == "rigid" else [f"root{i}" for i in range(n)])
+    turret = ids(J, [f"turret{i}" for i in range(n)])
+    sensor = ids(mujoco.mjtObj.mjOBJ_SENSOR, [f"traction{i}" for i in range(n)])
+    # qpos0 has every wheel and caster exactly at contact distance 0, on the edge of
+    # activation, where MJX and C (and float32 and float64) resolve the first impact
+    # differently; episodes start from the settled pose instead.
+    rest = mujoco.MjData(model)
+    for _ in range(int(round(0.5 / model.opt.timestep))):
+        mujoco.mj_step(model, rest)
+    return SwarmModel(
+        xml=xml,
+        model=model,
+        formation=formation,
+        geometry=geometry,
+        links=links,
+        root_qpos=model.jnt_qposadr[roots].astype(np.int32),
+        turret_qpos=model.jnt_qposadr[turret].astype(np.int32),
+        turret_dof=model.jnt_dofadr[turret].astype(np.int32),
+        chassis_body=ids(B, [f"chassis{i}" for i in range(n)]),
+        turret_body=ids(B, [f"turret{i}" for i in range(n)]),
+        traction_site=ids(S, [f"traction{i}" for i in range(n)]),
+        sensor_adr=model.sensor_adr[sensor].astype(np.int32),
+        object_body=mujoco.mj_name2id(model, B, "object") if formation.has_object else -1,
+        qpos_rest=rest.qpos.copy(),
+    )

@@ -1,0 +1,226 @@
+"""The MJX s-bot: traction sensor physics, MJX/C agreement, formations, the deadlock guard."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from mujoco import mjx
+
+from evojax_swarm.physics import mjx as sbots
+from evojax_swarm.physics.mjx import stepping
+
+W_MAX = 3.375
+N_PULL = 60  # physics steps of 10 ms
+
+
+def _pull_scenario(links="rigid"):
+    """Two linked s-bots: 0 reverses away from 1 at full speed; 1 (turned by 90°) stands still."""
+    swarm = sbots.build(sbots.line(2), links=links)
+    model = sbots.configure(swarm.model, sbots.SolverOptions(jacobian="sparse"))
+    qpos = swarm.qpos_rest.copy()  # settled on the floor
+    # s-bot 1's chassis faces +y (turret-chassis angle -90°): the pull towards -x is on its left
+    qpos[swarm.turret_qpos[1]] = -math.pi / 2
+    ctrl = np.zeros(model.nu)
+    ctrl[0:2] = -W_MAX
+    return swarm, model, qpos, ctrl
+
+
+@pytest.fixture(scope="module")
+def pull():
+    swarm, model, qpos, ctrl = _pull_scenario()
+    mx = mjx.put_model(model)
+    d0 = mjx.make_data(mx).replace(qpos=jnp.asarray(qpos, jnp.float32), ctrl=jnp.asarray(ctrl, jnp.float32))
+
+    @jax.jit
+    def run(d):
+        def body(d, _):
+            d = sbots.substeps(mx, d, 1)  # on CPU: the pure-JAX Cholesky
+            return d, (d.sensordata, sbots.swarm_traction(d, swarm))
+
+        return jax.lax.scan(body, d, None, length=N_PULL)
+
+    final, (sensordata, traction) = run(d0)
+    return swarm, model, qpos, ctrl, final, np.asarray(sensordata), np.asarray(traction)
+
+
+def test_traction_reads_the_pull_of_a_linked_neighbour(pull):
+    swarm, _, _, _, final, _, traction = pull
+    assert np.all(np.isfinite(traction))
+    steady = traction[-20:].mean(axis=0)  # (front, left) of each s-bot, N
+    # The still s-bot is pulled towards -x, which is its left (it faces +y).
+    front1, left1 = steady[1]
+    assert 0.5 < left1 < 6.0, steady
+    assert abs(front1) < 0.3 * left1, steady
+    # The reversing s-bot is held back by its neighbour: the pull comes from its front.
+    front0, left0 = steady[0]
+    assert 0.5 < front0 < 6.0, steady
+    assert abs(left0) < 0.3 * front0, steady
+    # Action and reaction through the link: the two pulls have the same order of magnitude.
+    assert 0.3 < front0 / left1 < 3.0
+    # Encoded as eq. 2 (l, r, f, b): the still one reads "left", the reversing one "front".
+    key = jax.random.key(0)
+    obs = sbots.encode_traction(key, jnp.asarray(steady[1]), max_force=4.0, noise=0.0, front=1.0)
+    assert np.argmax(np.asarray(obs)) == 0 and obs[1] == 0
+    obs = sbots.encode_traction(key, jnp.asarray(steady[0]), max_force=4.0, noise=0.0, front=1.0)
+    assert np.argmax(np.asarray(obs)) == 2 and obs[3] == 0
+    # After a front inversion the same pull reads from the other side.
+    obs = sbots.encode_traction(key, jnp.asarray(steady[0]), max_force=4.0, noise=0.0, front=-1.0)
+    assert np.argmax(np.asarray(obs)) == 3 and obs[2] == 0
+    # The pair moves towards -x (the reverser drags the still one).
+    assert float(final.qpos[swarm.root_qpos[0]]) < float(pull[2][swarm.root_qpos[0]]) - 0.005
+
+
+def test_rigid_body_links_read_like_welds():
+    """The exact rigid link and MuJoCo's (soft) weld give the same traction (C MuJoCo, 3 s)."""
+    readings = {}
+    for links in ("rigid", "weld"):
+        swarm, model, qpos, ctrl = _pull_scenario(links)
+        d = mujoco.MjData(model)
+        d.qpos[:] = qpos
+        d.ctrl[:] = ctrl
+        trace = []
+        for _ in range(300):
+            mujoco.mj_step(model, d)
+            trace.append(d.sensordata.reshape(-1, 3)[:, :2].copy())
+        readings[links] = np.mean(trace[50:], axis=0)  # (front, left) per s-bot, N
+    rigid, weld = readings["rigid"], readings["weld"]
+    assert rigid[0, 0] > 1 and rigid[1, 1] > 1 and weld[0, 0] > 1 and weld[1, 1] > 1
+    np.testing.assert_allclose(rigid, weld, rtol=0.35, atol=0.1)
+
+
+def test_force_sensor_agrees_with_c_mujoco(pull):
+    swarm, model, qpos, ctrl, _, sensordata, traction = pull
+    d = mujoco.MjData(model)
+    d.qpos[:] = qpos
+    d.ctrl[:] = ctrl
+    ref = []
+    for _ in range(N_PULL):
+        mujoco.mj_step(model, d)
+        ref.append(d.sensordata.copy())
+    ref = np.asarray(ref)
+    # float32 MJX against float64 C, the same fast-path solver options, from a settled
+    # pose: the horizontal force (the traction) agrees to a few millinewtons over the
+    # whole pull, the vertical one (up to 13 N) to a few centinewtons.
+    ref_traction = ref.reshape(N_PULL, -1, 3)[:, swarm.sensor_adr // 3, :2]
+    np.testing.assert_allclose(traction, ref_traction, atol=5e-3)
+    np.testing.assert_allclose(sensordata, ref, atol=0.05)
+    assert np.abs(ref_traction[-1]).max() > 0.5  # a real force was compared
+
+
+FORMATIONS = [
+    ("line4", lambda: sbots.line(4), "rigid"),
+    ("line6", lambda: sbots.line(6), "rigid"),
+    ("square4", sbots.square, "rigid"),
+    ("star8", sbots.star, "rigid"),
+    ("object4", sbots.around_object, "rigid"),
+    ("line4_weld", lambda: sbots.line(4), "weld"),
+    ("object4_weld", sbots.around_object, "weld"),
+    ("line4_semirigid", lambda: sbots.line(4), "semirigid"),
+]
+
+
+@pytest.mark.parametrize("name,make,links", FORMATIONS, ids=[f[0] for f in FORMATIONS])
+def test_formation_builds_and_steps(name, make, links):
+    formation = make()
+    swarm = sbots.build(formation, links=links)
+    model = sbots.configure(swarm.model)
+    assert swarm.n_robots == {"line6": 6, "star8": 8}.get(name, 4)
+    assert model.nu == 3 * swarm.n_robots and model.nsensordata == 3 * swarm.n_robots
+    # rigid: one free body + (turret hinge, 2 wheels) per s-bot, no constraint rows for links
+    assert model.neq == (0 if links == "rigid" else len(formation.links))
+    n_free = 1 if links == "rigid" else swarm.n_robots + formation.has_object
+    assert model.nv == 6 * n_free + 3 * swarm.n_robots
+    assert (swarm.object_body >= 0) == formation.has_object
+    # Every turret starts one link length from the turret it grips.
+    pos = np.asarray(formation.positions)
+    for a, b in formation.links:
+        if b >= 0:
+            np.testing.assert_allclose(np.linalg.norm(pos[a] - pos[b]), 2 * 0.058 + 0.02, rtol=1e-6)
+    # C MuJoCo: 2 s of random wheel commands stay finite, on the floor, linked.
+    rng = np.random.default_rng(0)
+    d = mujoco.MjData(model)
+    w = rng.uniform(-W_MAX, W_MAX, (swarm.n_robots, 2))
+    ctrl = np.concatenate([w, swarm.geometry.k * (w[:, :1] - w[:, 1:])], axis=1).reshape(-1)
+    d.ctrl[:] = ctrl
+    for _ in range(200):
+        mujoco.mj_step(model, d)
+    assert np.all(np.isfinite(d.qpos))
+    z = d.xpos[swarm.chassis_body, 2]
+    assert np.all(np.abs(z - swarm.geometry.wheel_radius) < 0.01), z
+    # MJX: the model is supported (every collision pair has an MJX function) and steps.
+    mx = mjx.put_model(model)
+    dx = mjx.make_data(mx).replace(ctrl=jnp.asarray(ctrl, jnp.float32))
+    if links != "weld" and (links == "semirigid" or formation.has_object):  # cylinder contacts: run
+        out = jax.jit(lambda d: sbots.substeps(mx, d, 20))(dx)
+        assert np.all(np.isfinite(np.asarray(out.qpos)))
+        assert np.all(np.isfinite(np.asarray(out.sensordata)))
+    else:  # tracing is enough to prove support; C above proved the dynamics
+        shapes = jax.eval_shape(lambda d: sbots.substeps(mx, d, 2), dx)
+        assert shapes.qpos.shape == (model.nq,)
+
+
+def test_rigid_links_prune_robot_robot_contacts():
+    swarm = sbots.build(sbots.star())
+    model = swarm.model
+    d = mujoco.MjData(model)
+    d.qpos[:] = swarm.qpos_rest
+    mujoco.mj_forward(model, d)
+    # 8 s-bots x (2 wheels + 2 casters) sphere-plane contacts, nothing else, in C and MJX.
+    assert d.ncon == 8 * 4
+    assert {model.geom(int(g)).name for g in d.contact.geom[:, 0]} == {"floor"}
+    mx = mjx.put_model(model)
+    shapes = jax.eval_shape(lambda d: mjx.forward(mx, d), mjx.make_data(mx))
+    assert shapes._impl.contact.geom.shape[0] == 8 * 4
+
+
+def test_rotation_limit_is_a_joint_range():
+    g = sbots.SBotGeometry(rotation_limit=180.0)
+    swarm = sbots.build(sbots.line(2, geometry=g), g)
+    j = swarm.model.jnt_qposadr.tolist().index(swarm.turret_qpos[0])
+    assert swarm.model.jnt_limited[j]
+    np.testing.assert_allclose(swarm.model.jnt_range[j], [-math.pi, math.pi], rtol=1e-6)
+
+
+def test_deadlock_guard(monkeypatch):
+    model = sbots.build(sbots.line(2)).model
+    monkeypatch.setattr(stepping, "cpu_threads", lambda: 2)
+    bad = sbots.configure(model, sbots.SolverOptions(jacobian="dense"), backend="cpu")
+    bad.opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    with pytest.raises(RuntimeError, match="deadlock"):
+        stepping.check_no_concurrent_cholesky(bad, backend="cpu")
+    damped = sbots.configure(model, sbots.SolverOptions(jacobian="dense"), backend="cpu")
+    damped.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP)
+    with pytest.raises(RuntimeError, match="deadlock"):
+        stepping.check_no_concurrent_cholesky(damped, backend="cpu")
+    # The fast path is safe on either layout; on GPU nothing is refused.
+    for jac in ("sparse", "dense"):
+        stepping.check_no_concurrent_cholesky(sbots.configure(model, sbots.SolverOptions(jacobian=jac), backend="cpu"), "cpu")
+    stepping.check_no_concurrent_cholesky(bad, backend="gpu")
+    assert sbots.SolverOptions().resolved_jacobian("cpu") == "sparse"
+    assert sbots.SolverOptions().resolved_jacobian("gpu") == "dense"
+
+
+def test_pure_jax_cholesky_matches_scipy_and_removes_every_lapack_call():
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(3, 9, 9))
+    a = jnp.asarray(a @ np.swapaxes(a, 1, 2) + 9 * np.eye(9), jnp.float32)
+    b = jnp.asarray(rng.normal(size=(3, 9)), jnp.float32)
+    ref = jax.vmap(lambda a, b: jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(a), b))(a, b)
+    ours = jax.vmap(lambda a, b: stepping.cho_solve(stepping.cho_factor(a), b))(a, b)
+    np.testing.assert_allclose(ours, ref, rtol=1e-5, atol=1e-6)
+    lower = jnp.swapaxes(stepping.cho_factor(a)[0], -1, -2)  # the other triangle works too
+    np.testing.assert_allclose(stepping.cho_solve((lower, True), b), ref, rtol=1e-5, atol=1e-6)
+    # The configuration that deadlocks with LAPACK (two independent factorizations per
+    # step) compiles to a program without a single custom call once traced in the block.
+    model = sbots.configure(sbots.build(sbots.line(2), links="weld").model, sbots.SolverOptions(jacobian="dense"))
+    model.opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    mx = mjx.put_model(model)
+    batch = jax.tree.map(lambda x: jnp.broadcast_to(x, (2,) + x.shape), mjx.make_data(mx))
+    for cholesky, calls in (("lapack", True), ("jax", False)):
+        options = sbots.SolverOptions(jacobian="dense", cholesky=cholesky)
+        hlo = jax.jit(jax.vmap(lambda d: sbots.substeps(mx, d, 1, options))).lower(batch).as_text()
+        assert ("lapack" in hlo) == calls
+    assert jax.scipy.linalg.cho_factor is not stepping.cho_factor  # the patch is lifted
