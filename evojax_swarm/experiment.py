@@ -62,7 +62,7 @@ __all__ = [
 ]
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
-DEFAULT_SCENARIO = "noisy_rosenbrock"
+DEFAULT_SCENARIO = "phototaxis"
 
 TOP_LEVEL = {
     "name": str,
