@@ -236,7 +236,7 @@ def test_scaling_benchmark_goals_from_measurements():
     lines = [rec("active2d-grid", 512, 1, 1e8), rec("active2d-grid", 8192, 1, 0.8e8),
              rec("jax-md-brownian", 512, 1, 2e7), rec("active2d-grid", 8192, 64, 1.2e9)]  # fmt: skip
     g = bench.goals(lines)
-    assert g["flatness_512_8192"] == pytest.approx(1.25) and g["flatness_goal_met"]
+    assert g["cost_growth_512_8192"] == pytest.approx(1.25) and g["flatness_goal_met"]
     assert g["speedup_vs_jax_md"] == {"1x512": pytest.approx(5.0)} and g["speedup_goal_met"]
     assert g["throughput_goal_met"]
 
