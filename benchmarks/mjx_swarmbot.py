@@ -55,10 +55,10 @@ def device_name() -> str:
 
 
 def initial_states(model: mujoco.MjModel, swarm, batch: int, seed: int = 0):
-    """Random chassis orientations (turrets unchanged) and per-world wheel commands."""
+    """Random chassis orientations (turrets unchanged) on the settled pose, random wheel commands."""
     rng = np.random.default_rng(seed)
     n = swarm.n_robots
-    qpos = np.tile(model.qpos0, (batch, 1))
+    qpos = np.tile(swarm.qpos_rest, (batch, 1))
     yaw = rng.uniform(-np.pi, np.pi, (batch, n))
     qpos[:, swarm.turret_qpos] = -yaw  # chassis heading yaw under turrets of heading 0
     w = rng.uniform(-3.375, 3.375, (batch, n, 2))
@@ -206,7 +206,8 @@ def main(argv=None):
               "solver": options.solver,
               "iterations": options.iterations, "ls_iterations": options.ls_iterations,
               "jax": jax.__version__, "mujoco": mujoco.__version__}
-    emit({**common, "event": "start", "batches": list(batches), "argv": sys.argv[1:]})
+    emit({**common, "event": "start", "batches": list(batches), "argv": sys.argv[1:],
+          "loadavg": [round(x, 2) for x in os.getloadavg()]})
 
     nthread = os.cpu_count() or 1
     if not args.no_c:
@@ -234,6 +235,7 @@ def main(argv=None):
         emit({**common, **bench_generation(scenario, args.generation_set)})
         if args.replications:
             emit({**common, **bench_replications(scenario, args.generation_set, args.replications)})
+    emit({**common, "event": "end", "loadavg": [round(x, 2) for x in os.getloadavg()]})
 
 
 if __name__ == "__main__":

@@ -14,6 +14,12 @@ from evojax_swarm.physics.mjx import stepping
 
 W_MAX = 3.375
 N_PULL = 60  # physics steps of 10 ms
+#: XLA options that cut CPU compile time by a third for these small test programs
+FAST_COMPILE = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True}
+
+
+def _compiled(fn, *args):
+    return jax.jit(fn).lower(*args).compile(FAST_COMPILE)
 
 
 def _pull_scenario(links="rigid"):
@@ -34,7 +40,6 @@ def pull():
     mx = mjx.put_model(model)
     d0 = mjx.make_data(mx).replace(qpos=jnp.asarray(qpos, jnp.float32), ctrl=jnp.asarray(ctrl, jnp.float32))
 
-    @jax.jit
     def run(d):
         def body(d, _):
             d = sbots.substeps(mx, d, 1)  # on CPU: the pure-JAX Cholesky
@@ -42,7 +47,7 @@ def pull():
 
         return jax.lax.scan(body, d, None, length=N_PULL)
 
-    final, (sensordata, traction) = run(d0)
+    final, (sensordata, traction) = _compiled(run, d0)(d0)
     return swarm, model, qpos, ctrl, final, np.asarray(sensordata), np.asarray(traction)
 
 
@@ -89,6 +94,19 @@ def test_rigid_body_links_read_like_welds():
     rigid, weld = readings["rigid"], readings["weld"]
     assert rigid[0, 0] > 1 and rigid[1, 1] > 1 and weld[0, 0] > 1 and weld[1, 1] > 1
     np.testing.assert_allclose(rigid, weld, rtol=0.35, atol=0.1)
+
+
+def test_traction_encoding_saturates_and_adds_bounded_noise():
+    encode = jax.jit(jax.vmap(sbots.encode_traction, in_axes=(0, None, None, None, None)), static_argnums=(2, 3))
+    keys = jax.random.split(jax.random.key(1), 2000)
+    # 10 N from the front-left, saturated at 4 N: the direction survives, the intensity is 1.
+    obs = np.asarray(encode(keys, jnp.array([6.0, 8.0]), 4.0, 0.0, 1.0))
+    np.testing.assert_allclose(obs[0], [0.8, 0.0, 0.6, 0.0], atol=1e-6)
+    # +-5% of full scale, uniform, on each component.
+    obs = np.asarray(encode(keys, jnp.array([2.0, -1.0]), 4.0, 0.05, 1.0))
+    f, r = obs[:, 2], obs[:, 1]
+    assert np.all(np.abs(f - 0.5) <= 0.05 + 1e-6) and np.all(np.abs(r - 0.25) <= 0.05 + 1e-6)
+    assert f.std() > 0.02 and np.all(obs[:, 0] == 0) and np.all(obs[:, 3] == 0)
 
 
 def test_force_sensor_agrees_with_c_mujoco(pull):
@@ -142,6 +160,7 @@ def test_formation_builds_and_steps(name, make, links):
     # C MuJoCo: 2 s of random wheel commands stay finite, on the floor, linked.
     rng = np.random.default_rng(0)
     d = mujoco.MjData(model)
+    d.qpos[:] = swarm.qpos_rest
     w = rng.uniform(-W_MAX, W_MAX, (swarm.n_robots, 2))
     ctrl = np.concatenate([w, swarm.geometry.k * (w[:, :1] - w[:, 1:])], axis=1).reshape(-1)
     d.ctrl[:] = ctrl
@@ -152,9 +171,9 @@ def test_formation_builds_and_steps(name, make, links):
     assert np.all(np.abs(z - swarm.geometry.wheel_radius) < 0.01), z
     # MJX: the model is supported (every collision pair has an MJX function) and steps.
     mx = mjx.put_model(model)
-    dx = mjx.make_data(mx).replace(ctrl=jnp.asarray(ctrl, jnp.float32))
+    dx = mjx.make_data(mx).replace(qpos=jnp.asarray(swarm.qpos_rest, jnp.float32), ctrl=jnp.asarray(ctrl, jnp.float32))
     if links != "weld" and (links == "semirigid" or formation.has_object):  # cylinder contacts: run
-        out = jax.jit(lambda d: sbots.substeps(mx, d, 20))(dx)
+        out = _compiled(lambda d: sbots.substeps(mx, d, 20), dx)(dx)
         assert np.all(np.isfinite(np.asarray(out.qpos)))
         assert np.all(np.isfinite(np.asarray(out.sensordata)))
     else:  # tracing is enough to prove support; C above proved the dynamics

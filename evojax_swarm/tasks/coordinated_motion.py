@@ -103,6 +103,7 @@ class CoordinatedMotion(EpisodeTask):
             raise ValueError(f"inversion_angle must be in (0, 180) degrees, got {self.inversion_angle}")
         if not 0 < self.rearm_margin < self.inversion_angle:
             raise ValueError(f"rearm_margin must be in (0, inversion_angle), got {self.rearm_margin}")
+        self.solver_options  # noqa: B018  (validates solver, jacobian, cholesky now, not at trace time)
         super().__post_init__()
 
     # -- structure ------------------------------------------------------------------
