@@ -34,7 +34,6 @@ import math
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from mujoco import mjx
 
 from evojax_swarm import struct

@@ -1,29 +1,23 @@
-"""Batched MJX stepping on the fast path, and the guard against the CPU Cholesky deadlock.
+"""Batched MJX stepping on the fast path, without LAPACK on CPU.
 
 See the package docstring (:mod:`evojax_swarm.physics.mjx`) for the measurements
 behind every choice made here. In short:
 
-- **Solver options decide the speed.** ``mujoco.mjx._src.test_util.benchmark`` sets
-  ``opt.solver = Newton``, ``opt.iterations = 1``, ``opt.ls_iterations = 4`` before
-  ``put_model``. With ``iterations == 1`` MJX calls the solver body once instead of
-  a ``lax.while_loop`` (which, vmapped, runs until the *slowest* world converges and
-  on a GPU syncs the predicate to the host every iteration); the line search is a
-  ``scan`` of ``lax.cond`` that, vmapped, becomes a ``select`` evaluating both
-  branches, so it always costs ``ls_iterations`` full evaluations (50 by default).
-  :func:`configure` applies the same options to our models.
-- **Jacobian layout by backend**: sparse on CPU (pure-JAX LDL of the tree-sparse
-  mass matrix, no LAPACK call, faster here), dense on accelerators (MJX's own
-  heuristic, GPUs prefer dense matrices).
-- **No implicit damping pass**: the s-bot has no joint damping, so ``eulerdamp`` is
-  disabled; MJX (unlike C MuJoCo) would otherwise factor ``M + h D`` every step.
-- Physics substeps are a ``lax.scan`` of ``mjx.step`` inside one control step; the
-  model is closed over (constants), the data is the scan carry (XLA updates it in
-  place, no donation needed inside one compiled function).
-
-:func:`check_no_concurrent_cholesky` refuses, on a multi-threaded CPU, the
-configurations that put two *independent* batched LAPACK Cholesky factorizations
-in one step (implicit/implicitfast integrator, or Euler with implicit damping, with
-a dense mass matrix): those deadlock jaxlib 0.10.2 (see the package docstring).
+- **Solver options decide the speed.** :func:`configure` applies what
+  ``mujoco.mjx._src.test_util.benchmark`` applies: Newton, ``iterations = 1`` (the
+  solver body is called once, no vmapped ``while_loop``), ``ls_iterations = 4``
+  (a vmapped line search pays every step); ``eulerdamp`` off for damping-free
+  models (MJX would factor ``M + h D`` every step even with ``D == 0``); the sparse
+  mass matrix on CPU, dense on accelerators.
+- **No LAPACK on CPU.** :func:`substeps` traces MJX inside :func:`jax_cholesky`,
+  which swaps ``jax.scipy.linalg.cho_factor``/``cho_solve`` for pure-JAX versions
+  during the trace: the compiled step has no LAPACK custom call, so jaxlib 0.10.2's
+  blocking batched Cholesky kernels (which deadlock two-core runs) never run.
+  :func:`check_no_concurrent_cholesky` refuses the deadlocking configurations when
+  LAPACK is asked for explicitly.
+- Physics substeps are a ``lax.scan`` of ``mjx.step`` inside one control step, the
+  sensor stage only in the last one; the model is closed over (constants), the
+  data is the scan carry (updated in place inside the one compiled function).
 """
 
 from __future__ import annotations
@@ -46,6 +40,7 @@ __all__ = [
     "configure",
     "put_model",
     "substeps",
+    "without_sensors",
     "check_no_concurrent_cholesky",
     "cpu_threads",
     "cho_factor",
@@ -258,13 +253,29 @@ def jax_cholesky(enabled: bool = True):
             jsl.cho_factor, jsl.cho_solve = saved
 
 
-def substeps(mx: mjx.Model, data: mjx.Data, n: int, options: SolverOptions = FAST) -> mjx.Data:
+def without_sensors(mx: mjx.Model) -> mjx.Model:
+    """``mx`` with the sensor stage disabled (``sensordata`` then keeps its last values)."""
+    return mx.replace(opt=mx.opt.replace(disableflags=mx.opt.disableflags | mjx.DisableBit.SENSOR))
+
+
+def substeps(
+    mx: mjx.Model, data: mjx.Data, n: int, options: SolverOptions = FAST, sensors: str = "last"
+) -> mjx.Data:
     """``n`` physics steps under one ``lax.scan`` (one world; ``vmap`` for batches).
 
+    ``sensors="last"`` runs the sensor stage only in the last step, which is all a
+    control step reads (the force sensor costs an extra ``rne_postconstraint``
+    pass, 15-20% of a step on CPU); ``"every"`` runs it in each step.
     ``options`` only decides the Cholesky implementation here (the solver options
     were fixed in the model by :func:`put_model`).
     """
+    if sensors not in ("last", "every"):
+        raise ValueError(f"sensors must be 'last' or 'every', got {sensors!r}")
     with jax_cholesky(options.resolved_cholesky() == "jax"):
         if n == 1:
             return mjx.step(mx, data)
-        return jax.lax.scan(lambda d, _: (mjx.step(mx, d), None), data, None, length=n)[0]
+        if sensors == "every":
+            return jax.lax.scan(lambda d, _: (mjx.step(mx, d), None), data, None, length=n)[0]
+        quiet = without_sensors(mx)
+        data = jax.lax.scan(lambda d, _: (mjx.step(quiet, d), None), data, None, length=n - 1)[0]
+        return mjx.step(mx, data)
