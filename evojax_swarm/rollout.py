@@ -121,11 +121,13 @@ class EpisodeTask(Evaluator):
         return Evaluation(fitness=fitness, components=components)
 
 
-def rollout(task: EpisodeTask, key: Array, thetas: Array, record_every: int = 0):
+def rollout(task: EpisodeTask, key: Array, thetas: Array, record_every: int = 0, record=None):
     """Run one episode. Returns (fitness, components, trajectory or None).
 
     ``record_every > 0`` also returns the world every ``record_every`` steps
-    (a pytree with a leading time axis), for pictures and replays.
+    (a pytree with a leading time axis), for pictures and replays; ``record`` maps
+    the world to what is kept (default: all of it), so that long or batched
+    recordings store only what they analyse.
     """
     k_reset, k_run = jax.random.split(key)
     world = task.reset(k_reset)
@@ -149,7 +151,7 @@ def rollout(task: EpisodeTask, key: Array, thetas: Array, record_every: int = 0)
 
         def outer(carry, block):
             carry, _ = jax.lax.scan(body, carry, block)
-            return carry, carry[0]
+            return carry, carry[0] if record is None else record(carry[0])
 
         (world, score), trajectory = jax.lax.scan(outer, carry, keys)
     else:

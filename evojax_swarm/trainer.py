@@ -130,6 +130,8 @@ class Trainer:
         self._generation_jit = jax.jit(self._generation)
         self._chunk_jit = jax.jit(self._chunk)
         self._replicate_cache: dict[int, Callable] = {}
+        self._init_many_jit = jax.jit(jax.vmap(self.init))
+        self._chunk_many_jit = jax.jit(jax.vmap(self._chunk, in_axes=(0, None, None)))
 
     # -- the compiled pieces ----------------------------------------------------
     def init(self, key: Array) -> TrainState:
@@ -281,6 +283,39 @@ class Trainer:
             self._replicate_cache[n_generations] = fn
         states, metrics = fn(keys, self.params)
         return states, {k: np.asarray(v) for k, v in jax.device_get(metrics).items()}
+
+    def init_many(self, keys: Array) -> TrainState:
+        """Initial states of independent replications, one per key (leading axis)."""
+        return self._init_many_jit(keys)
+
+    def run_many(
+        self,
+        states: TrainState,
+        n_generations: int,
+        callback: Callable[[TrainState, dict], Any] | None = None,
+    ) -> tuple[TrainState, dict[str, np.ndarray]]:
+        """:meth:`run` for replications run together (``vmap`` of the chunk).
+
+        Like :meth:`replicate`, but in compiled chunks of ``chunk`` generations, so a
+        long study shows progress and can be saved (``callback(states, piece)``
+        after each chunk) and resumed; a shorter last chunk does not recompile.
+        History arrays are ``[n_replications, n_generations]``.
+        """
+        if n_generations < 0:
+            raise ValueError(f"n_generations must be >= 0, got {n_generations}")
+        pieces: list[dict[str, np.ndarray]] = []
+        remaining = n_generations
+        while remaining > 0:
+            n_active = min(self.chunk, remaining)
+            states, metrics = self._chunk_many_jit(states, self.params, jnp.int32(n_active))
+            piece = {k: np.asarray(v)[:, :n_active] for k, v in jax.device_get(metrics).items()}
+            pieces.append(piece)
+            remaining -= n_active
+            if callback is not None:
+                callback(states, piece)
+        if not pieces:
+            return states, {}
+        return states, {k: np.concatenate([p[k] for p in pieces], axis=1) for k in pieces[0]}
 
     @property
     def compiled_chunks(self) -> int:

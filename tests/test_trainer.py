@@ -102,3 +102,18 @@ def test_sharded_population_matches_one_device(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     assert len(result) >= 5 and all(err < 1e-5 for err in result.values()), result
+
+
+def test_run_many_matches_replicate_and_compiles_once():
+    strategy = make_strategy("openai_es", dim=4, pop_size=8)
+    task = make_task("sphere", dim=4)
+    trainer = Trainer(strategy, task, chunk=3)
+    keys = jax.random.split(jax.random.key(1), 2)
+    ref_states, ref_hist = trainer.replicate(keys, 7)
+    seen = []
+    states, hist = trainer.run_many(trainer.init_many(keys), 7, callback=lambda s, p: seen.append(p["generation"].shape))
+    assert seen == [(2, 3), (2, 3), (2, 1)]  # a shorter last chunk ...
+    assert trainer._chunk_many_jit._cache_size() == 1  # ... compiled once
+    for name in ("best_so_far", "fitness_mean", "generation"):
+        np.testing.assert_allclose(hist[name], ref_hist[name], rtol=1e-6)
+    np.testing.assert_allclose(states.strategy_state.best_theta, ref_states.strategy_state.best_theta, rtol=1e-6)

@@ -1,0 +1,314 @@
+"""The five-ant swarm (seed 004): MJX against C MuJoCo, and the evolution reproduced.
+
+``speed`` (default) prints one JSON line per measurement, on the task's model and
+solver options (Newton, 4 iterations, 8 line-search steps; :mod:`evojax_swarm.physics.mjx.ants`):
+
+- ``engine = "mjx"``: ``jit(scan(vmap(substeps)))`` through :mod:`evojax_swarm.physics.mjx.stepping`
+  (the pure-JAX Cholesky on CPU), one control step = 4 physics steps, random
+  constant controls per world; compile time apart, timed after ``block_until_ready``
+  on a warm executable. ``env_steps_per_s`` counts physics steps of one 5-ant world;
+- ``engine = "c_mj_step"``: ``mujoco.mj_step`` on one thread, same model and options;
+- ``engine = "c_rollout"``: ``mujoco.rollout`` over all cores at each batch size.
+
+``reproduce`` runs OpenAI-ES (``scenarios/ant_aggregation.toml`` and
+``ant_aggregation_variant.toml``) for ``--generations`` generations and
+``--replications`` vmapped replications, post-evaluates every replication's best
+genome over 3 episodes, and writes into ``--out``: ``generations_<variant>.jsonl``
+(one line per generation and replication, every fitness component, appended after
+each chunk), ``post_<variant>.jsonl``, ``components_<variant>.png`` (Fig. 3) and
+``tracks_<variant>.png`` (Fig. 5: the ants' paths in a post-evaluation episode of
+the best replication). ``--budget-s`` bounds the wall-clock time of the evolution
+(split between the variants; a variant stops after the chunk that would overrun)::
+
+    python benchmarks/mjx_ants.py speed --batches 1 16 64
+    python benchmarks/mjx_ants.py reproduce --generations 50 --replications 8 --budget-s 900 --out results/ants
+    python benchmarks/mjx_ants.py reproduce --generations 2 --replications 2 --set task.n_steps=50 --out /tmp/ants
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from evojax_swarm.physics.mjx import stepping
+from evojax_swarm.tasks.ant_aggregation import AntAggregation, plot_tracks, post_evaluate, torso_tracks
+
+ROOT = Path(__file__).resolve().parent.parent
+CPU_BATCHES = (1, 16, 64, 256)
+GPU_BATCHES = (1, 64, 256, 1024, 4096)
+SCENARIOS = {"paper": "ant_aggregation", "cohesion": "ant_aggregation_variant"}
+COMPONENTS = ("F", "P", "D", "D_wide", "S", "J")
+
+
+def emit(record: dict, out=None) -> None:
+    line = json.dumps(record)
+    print(line, flush=True)
+    if out is not None:
+        out.write(line + "\n")
+        out.flush()
+
+
+def device_name() -> str:
+    d = jax.devices()[0]
+    if d.platform == "cpu":
+        return f"cpu ({platform.processor() or platform.machine()}, {stepping.cpu_threads()} threads)"
+    return f"{d.platform} ({d.device_kind})"
+
+
+# -- speed ------------------------------------------------------------------------
+def initial_states(task: AntAggregation, batch: int, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    sw = task.swarm
+    qpos = np.tile(sw.qpos_init, (batch, 1))
+    qpos[:, sw.hinge_qpos.reshape(-1)] += rng.uniform(-0.1, 0.1, (batch, sw.hinge_qpos.size))
+    ctrl = rng.uniform(-1, 1, (batch, sw.model.nu))
+    return qpos, ctrl
+
+
+def bench_mjx(task: AntAggregation, batch: int, n_control: int):
+    mx, options = task.mjx_model, task.solver_options
+    qpos, ctrl = initial_states(task, batch)
+    d0 = mjx.make_data(mx)
+    data = jax.vmap(lambda q, c: d0.replace(qpos=q, ctrl=c))(jnp.asarray(qpos, jnp.float32), jnp.asarray(ctrl, jnp.float32))
+
+    def run(d):
+        step = jax.vmap(lambda d: stepping.substeps(mx, d, task.n_substeps, options))
+        return jax.lax.scan(lambda d, _: (step(d), None), d, None, length=n_control)[0]
+
+    t0 = time.perf_counter()
+    compiled = jax.jit(run).lower(data).compile()
+    compile_s = time.perf_counter() - t0
+    jax.block_until_ready(compiled(data))  # warm-up
+    t0 = time.perf_counter()
+    out = compiled(data)
+    jax.block_until_ready(out)
+    run_s = time.perf_counter() - t0
+    nstep = n_control * task.n_substeps
+    return {"engine": "mjx", "batch": batch, "nstep": nstep, "compile_s": round(compile_s, 2), "run_s": round(run_s, 4),
+            "env_steps_per_s": round(batch * nstep / run_s, 1),
+            "control_steps_per_s": round(batch * n_control / run_s, 1),
+            "finite": bool(np.all(np.isfinite(np.asarray(out.qpos))))}
+
+
+def bench_c_step(model, task, nstep):
+    qpos, ctrl = initial_states(task, 1)
+    d = mujoco.MjData(model)
+    d.qpos[:], d.ctrl[:] = qpos[0], ctrl[0]
+    for _ in range(20):
+        mujoco.mj_step(model, d)
+    t0 = time.perf_counter()
+    for _ in range(nstep):
+        mujoco.mj_step(model, d)
+    run_s = time.perf_counter() - t0
+    return {"engine": "c_mj_step", "batch": 1, "nstep": nstep, "threads": 1, "run_s": round(run_s, 4),
+            "env_steps_per_s": round(nstep / run_s, 1), "finite": bool(np.all(np.isfinite(d.qpos)))}
+
+
+def bench_c_rollout(model, task, batch, nstep, nthread):
+    from mujoco import rollout as mj_rollout
+
+    qpos, ctrl = initial_states(task, batch)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    d = mujoco.MjData(model)
+    state = np.zeros((batch, mujoco.mj_stateSize(model, spec)))
+    for b in range(batch):
+        d.qpos[:] = qpos[b]
+        mujoco.mj_getState(model, d, state[b], spec)
+    control = np.repeat(ctrl[:, None, :], nstep, axis=1)
+    datas = [mujoco.MjData(model) for _ in range(nthread)]
+    with mj_rollout.Rollout(nthread=nthread) as runner:
+        runner.rollout(model, datas, state, control[:, :2], nstep=2)  # warm-up
+        t0 = time.perf_counter()
+        runner.rollout(model, datas, state, control, nstep=nstep)
+        run_s = time.perf_counter() - t0
+    return {"engine": "c_rollout", "batch": batch, "nstep": nstep, "threads": nthread, "run_s": round(run_s, 4),
+            "env_steps_per_s": round(batch * nstep / run_s, 1)}
+
+
+def speed(args):
+    backend = jax.default_backend()
+    batches = args.batches or (CPU_BATCHES if backend == "cpu" else GPU_BATCHES)
+    n_control = args.n_control or (25 if backend == "cpu" else 250)
+    task = AntAggregation()
+    model = stepping.configure(task.swarm.model, task.solver_options)
+    common = {"bench": "mjx_ants", "device": device_name(), "backend": backend, "n_ants": task.n_agents,
+              "nv": model.nv, "timestep": model.opt.timestep, "solver": task.solver,
+              "iterations": task.solver_iterations, "ls_iterations": task.ls_iterations,
+              "jacobian": task.solver_options.resolved_jacobian(), "cholesky": task.solver_options.resolved_cholesky(),
+              "jax": jax.__version__, "mujoco": mujoco.__version__}
+    emit({**common, "event": "start", "batches": list(batches), "argv": sys.argv[1:],
+          "loadavg": [round(x, 2) for x in os.getloadavg()]})
+    nthread = os.cpu_count() or 1
+    if not args.no_c:
+        emit({**common, **bench_c_step(model, task, args.c_nstep)})
+    for b in batches:
+        emit({**common, **bench_mjx(task, b, n_control)})
+        if not args.no_c:
+            emit({**common, **bench_c_rollout(model, task, b, args.c_rollout_nstep, nthread)})
+    emit({**common, "event": "end", "loadavg": [round(x, 2) for x in os.getloadavg()]})
+
+
+# -- reproduce --------------------------------------------------------------------
+def _replicated_chunk(trainer, chunk: int):
+    """jit(vmap(scan of ``chunk`` generations)): ``Trainer.replicate`` in resumable pieces.
+
+    ``Trainer.replicate`` compiles init + all generations as one call; here the host
+    sees the states after every chunk (progress lines, incremental results, the
+    wall-clock budget), at the price of using the trainer's generation function.
+    """
+
+    def one(state):
+        return jax.lax.scan(lambda c, _: trainer._generation(c, trainer.params), state, None, length=chunk)
+
+    return jax.jit(jax.vmap(one))
+
+
+def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dict:
+    from evojax_swarm import experiment
+
+    raw = experiment.apply_overrides(experiment.load_scenario(SCENARIOS[variant]), args.set)
+    exp = experiment.build(raw)
+    trainer, task = exp.trainer, exp.task
+    pop = trainer.n_teams * trainer.n_trials
+    keys = jax.random.split(jax.random.key(exp.seed + 1000 * list(SCENARIOS).index(variant)), args.replications)
+    states = jax.jit(jax.vmap(trainer.init))(keys)
+    chunk = max(1, min(args.chunk, args.generations))
+    run_chunk = _replicated_chunk(trainer, chunk)
+    log_path = out_dir / f"generations_{variant}.jsonl"
+    log = open(log_path, "w")
+    history: list[dict] = []
+    eval_steps = np.zeros(args.replications)
+    t_start = time.perf_counter()
+    done, compile_s, last = 0, None, 0.0
+    while done < args.generations:
+        if done and time.perf_counter() - t_start + last > budget_s:
+            print(f"[{variant}] wall-clock budget {budget_s:.0f} s reached after {done} generations", flush=True)
+            break
+        t0 = time.perf_counter()
+        states, metrics = run_chunk(states)
+        metrics = jax.device_get(metrics)
+        last = time.perf_counter() - t0
+        if compile_s is None:
+            compile_s = last
+        n = min(chunk, args.generations - done)
+        for g in range(n):
+            for r in range(args.replications):
+                eval_steps[r] += float(metrics["mean/steps"][r, g]) * pop
+                row = {"variant": variant, "replication": r, "generation": int(metrics["generation"][r, g]),
+                       "eval_steps": int(eval_steps[r])}
+                for k, v in metrics.items():
+                    if k.startswith(("mean/", "best/", "fitness_")) or k in ("best_so_far", "n_nonfinite"):
+                        row[k] = float(v[r, g])
+                history.append(row)
+                log.write(json.dumps(row) + "\n")
+        log.flush()
+        done += n
+        gen_rows = [h for h in history if h["generation"] == done]
+        print(json.dumps({"variant": variant, "generation": done, "chunk_s": round(last, 2),
+                          "elapsed_s": round(time.perf_counter() - t_start, 1),
+                          "F_best_mean": round(float(np.mean([h["fitness_best"] for h in gen_rows])), 3),
+                          **{f"mean/{c}": round(float(np.mean([h[f"mean/{c}"] for h in gen_rows])), 4)
+                             for c in COMPONENTS}}), flush=True)
+    log.close()
+    train_s = time.perf_counter() - t_start
+
+    # post-evaluation of each replication's best genome (Table 3: 3 episodes)
+    best_theta, best_fit = jax.vmap(trainer.strategy.best)(states.strategy_state)
+    post_rows = []
+    with open(out_dir / f"post_{variant}.jsonl", "w") as post:
+        for r in range(args.replications):
+            fit, comp = post_evaluate(task, None, best_theta[r], jax.random.key(10_000 + r), args.post_episodes)
+            row = {"variant": variant, "replication": r, "generations": done, "best_during_evolution": float(best_fit[r]),
+                   "post_fitness": np.asarray(fit).tolist(), "post_fitness_mean": float(np.mean(fit)),
+                   **{f"post_{k}": float(np.mean(v)) for k, v in comp.items()}}
+            post_rows.append(row)
+            emit(row, post)
+    best_r = int(np.argmax([r["post_fitness_mean"] for r in post_rows]))
+    np.save(out_dir / f"best_genome_{variant}.npy", np.asarray(best_theta[best_r]))
+    _plot_components(history, out_dir / f"components_{variant}.png", variant)
+    tracks = torso_tracks(task, best_theta[best_r], jax.random.key(20_000))
+    plot_tracks({f"{variant}: replication {best_r}": tracks}, out_dir / f"tracks_{variant}.png", task)
+    return {"variant": variant, "generations": done, "replications": args.replications, "train_s": round(train_s, 1),
+            "first_chunk_s": round(compile_s or 0.0, 1), "eval_steps_mean": float(eval_steps.mean()),
+            "post_fitness_mean": float(np.mean([r["post_fitness_mean"] for r in post_rows])),
+            "post_fitness_std": float(np.std([r["post_fitness_mean"] for r in post_rows])),
+            **{f"post_{c}_mean": float(np.mean([r[f"post_{c}"] for r in post_rows])) for c in COMPONENTS + ("steps",)}}
+
+
+def _plot_components(history: list[dict], path: Path, variant: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    gens = sorted({h["generation"] for h in history})
+    reps = sorted({h["replication"] for h in history})
+    fig, axes = plt.subplots(1, len(COMPONENTS), figsize=(3.4 * len(COMPONENTS), 3.2), dpi=110)
+    for ax, c in zip(axes, COMPONENTS):
+        for which, color in (("best", "tab:red"), ("mean", "tab:blue")):
+            table = np.full((len(reps), len(gens)), np.nan)
+            for h in history:
+                table[reps.index(h["replication"]), gens.index(h["generation"])] = h[f"{which}/{c}"]
+            ax.plot(gens, np.nanmean(table, 0), color=color, label=f"{which} of generation")
+            ax.fill_between(gens, np.nanmin(table, 0), np.nanmax(table, 0), color=color, alpha=0.15, lw=0)
+        ax.set_title(c)
+        ax.set_xlabel("generation")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"fitness components, {variant} fitness ({len(reps)} replications; band = min..max)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def reproduce(args):
+    out_dir = Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    summary = open(out_dir / "summary.jsonl", "a")
+    emit({"bench": "mjx_ants_reproduce", "event": "start", "device": device_name(), "argv": sys.argv[1:],
+          "variants": args.variants}, summary)
+    per_variant = args.budget_s / len(args.variants)
+    for variant in args.variants:
+        emit({"bench": "mjx_ants_reproduce", "device": device_name(),
+              **reproduce_variant(variant, args, per_variant, out_dir)}, summary)
+    summary.close()
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command")
+    s = sub.add_parser("speed", help="MJX vs C MuJoCo env-steps/s (default)")
+    s.add_argument("--batches", type=int, nargs="*", default=None)
+    s.add_argument("--n-control", type=int, default=None, help="control steps (x4 physics steps) per timed MJX run")
+    s.add_argument("--c-nstep", type=int, default=4000, help="mj_step steps on one thread")
+    s.add_argument("--c-rollout-nstep", type=int, default=200, help="steps per world for mujoco.rollout")
+    s.add_argument("--no-c", action="store_true")
+    r = sub.add_parser("reproduce", help="OpenAI-ES evolution, post-evaluation, Fig. 3 / Fig. 5 plots")
+    r.add_argument("--generations", type=int, default=20)
+    r.add_argument("--replications", type=int, default=4)
+    r.add_argument("--chunk", type=int, default=5, help="generations per compiled call")
+    r.add_argument("--post-episodes", type=int, default=3)
+    r.add_argument("--variants", nargs="+", default=list(SCENARIOS), choices=list(SCENARIOS))
+    r.add_argument("--budget-s", type=float, default=1e9, help="wall-clock budget of the evolutions, all variants")
+    r.add_argument("--set", nargs="*", default=[], help="scenario overrides, e.g. task.n_steps=200")
+    r.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "mjx_ants"))
+    argv = sys.argv[1:] if argv is None else argv
+    if not argv or argv[0] not in ("speed", "reproduce", "-h", "--help"):
+        argv = ["speed"] + list(argv)
+    args = p.parse_args(argv)
+    (speed if args.command == "speed" else reproduce)(args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,303 @@
+"""Five standard ants in one MJCF scene, in a cross formation (MJX and C MuJoCo).
+
+Pagliuca, Vitanza et al., "Enhancing Aggregation in Locomotor Multi-Agent Systems"
+(seed 004), §4 and Fig. 1: five AntBullet robots start in a cross, one in the
+centre and four around it. The robot is the standard MuJoCo ant (the model behind
+PyBullet's AntBullet and brax's ``ant``), written here from its dimensions:
+
+- torso: a sphere of radius 0.25 m with a free joint;
+- four legs along the diagonals (leg 1 at +x+y, 2 at -x+y, 3 at -x-y, 4 at +x-y,
+  the standard ant's front_left, front_right, left_back and right_back legs),
+  each three capsules of radius 0.08 m and horizontal extents 0.2, 0.2 and
+  0.4 m per axis (lengths 0.28, 0.28, 0.57 m): a fixed one on the torso, a thigh
+  on the vertical hip hinge (range +-30 deg), a shin on the horizontal ankle hinge
+  (range 30..70 deg, towards the floor), with a foot sphere of radius 0.08 m at
+  the shin's tip;
+- geoms of density 5, friction (1, 0.5, 0.5); hinges with armature 1, damping 1;
+  motors of gear 150, control in [-1, 1]. Joint and actuator order per ant:
+  hip_1, ankle_1, hip_2, ankle_2, hip_3, ankle_3, hip_4, ankle_4 (the order of the
+  AntBullet observation's joint block and of its action vector).
+
+Physics step ``timestep`` defaults to AntBullet's 0.0165 / 4 s (4 substeps per
+0.0165 s control step).
+
+Solver: the fast path of :mod:`.stepping` (Newton, 1 iteration, 4 line-search
+steps) is *unstable* for the ant: under random full-torque controls C MuJoCo with
+those options throws ants tens of metres up and diverges within 1000 control steps
+(3 of 3 seeds); 2 iterations keep every seed finite (torsos up to 1.3-2.2 m),
+4 iterations and 8 line-search steps stay within 1.0-1.15 m, close to MuJoCo's
+defaults (100 / 50: 0.83 m). The ant task uses 4 / 8.
+
+Contacts, pruned for MJX (its cost grows with every candidate pair, each one a
+fixed contact slot and constraint rows, whether touching or not):
+
+- floor: the torso and the four foot spheres of every ant (sphere-plane, one
+  contact each: 25 contacts, condim 3). The thighs and shins never reach the floor
+  before the torso or a foot does while the ankles stay in 30..70 deg; a torso on
+  the floor ends the episode (a fall) anyway;
+- ant-ant: explicit ``<pair>`` s between the torso and the four shins of two
+  different ants (torso-torso, torso-shin, shin-shin: 25 pairs per pair of ants,
+  250 in all), frictionless (condim 1: one constraint row per contact, ants push
+  but never grip each other). MJX's broad phase keeps only the ``max_ant_pairs``
+  closest pairs of each geom-type group (custom numeric ``max_geom_pairs``;
+  three groups: sphere-sphere, sphere-capsule, capsule-capsule), so an ant-ant
+  interaction costs ``3 * max_ant_pairs`` rows instead of 250. The inner leg
+  segments (within 0.57 m of the torso centre) are shielded by the torso and the
+  shins, whose tips reach farthest;
+- no self-collisions inside one ant (the standard ant has none that matter: its
+  legs cannot reach each other within the joint ranges).
+
+Spacing of the cross (centre to each outer ant, along x and y): the paper gives
+none. In the start pose a foot tip lies 0.66 m along x and y from its torso centre
+(0.57 m of thigh and fixed capsule plus the shin at 50 deg), so two ants closer
+than 2 (0.66 + 0.08) = 1.48 m along an axis could start with interlocked feet,
+and with the hips swinging +-30 deg the legs of neighbours sweep up to ~0.85 m out.
+The default 2.0 m is the smallest round spacing that keeps neighbours clear of
+each other at the start, and it is above the fitness' target distance (1.5 m), so
+a swarm that keeps its initial formation earns no D (Fig. 3: D stays at zero).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+
+import mujoco
+import numpy as np
+
+__all__ = [
+    "AntGeometry",
+    "AntSwarmModel",
+    "cross_formation",
+    "ant_mjcf",
+    "swarm_mjcf",
+    "build",
+    "N_JOINTS",
+    "N_FEET",
+    "ANTBULLET_DT",
+]
+
+N_JOINTS = 8
+N_FEET = 4
+#: AntBullet's control step: 4 physics steps of 0.0165 / 4 s (frame skip 4)
+ANTBULLET_DT = 0.0165
+#: leg directions (unit x, y signs) in the standard ant's order
+LEG_SIGNS = ((1, 1), (-1, 1), (-1, -1), (1, -1))
+#: ankle hinge ranges in degrees; each points its shin towards the floor
+ANKLE_RANGES = ((30.0, 70.0), (-70.0, -30.0), (-70.0, -30.0), (30.0, 70.0))
+HIP_RANGE = (-30.0, 30.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class AntGeometry:
+    """The standard ant's dimensions (m, degrees, N m per unit control)."""
+
+    torso_radius: float = 0.25
+    leg_radius: float = 0.08
+    fixed_extent: float = 0.2  # per axis: the capsule fixed on the torso
+    thigh_extent: float = 0.2
+    shin_extent: float = 0.4
+    foot_radius: float = 0.08
+    density: float = 5.0
+    gear: float = 150.0
+    armature: float = 1.0
+    damping: float = 1.0
+    ankle_rest: float = 50.0  # degrees: the middle of the ankle ranges
+    drop: float = 0.05  # m above the pose whose feet just touch the floor
+
+    @property
+    def shin_length(self) -> float:
+        return self.shin_extent * math.sqrt(2.0)
+
+    @property
+    def rest_height(self) -> float:
+        """Torso height at which the feet of the rest pose (hips 0, ankles at rest) touch the floor."""
+        return self.shin_length * math.sin(math.radians(self.ankle_rest)) + self.foot_radius
+
+
+def cross_formation(spacing: float = 2.0) -> np.ndarray:
+    """f64[5, 2]: torso positions of the cross: centre, then +x, +y, -x, -y at ``spacing``."""
+    return np.array([[0.0, 0.0], [spacing, 0.0], [0.0, spacing], [-spacing, 0.0], [0.0, -spacing]])
+
+
+def _f(x: float) -> str:
+    return f"{x:.6g}"
+
+
+def ant_mjcf(prefix: str, xy, geometry: AntGeometry = AntGeometry()) -> str:
+    """One ant's ``<body>`` with every name prefixed by ``prefix``, torso above ``xy``."""
+    g = geometry
+    z = g.rest_height + g.drop
+    out = [
+        f'<body name="{prefix}torso" pos="{_f(xy[0])} {_f(xy[1])} {_f(z)}">',
+        f'  <freejoint name="{prefix}root"/>',
+        f'  <geom name="{prefix}torso_geom" type="sphere" size="{_f(g.torso_radius)}" contype="0" conaffinity="1"/>',
+    ]
+    for k, ((sx, sy), ankle) in enumerate(zip(LEG_SIGNS, ANKLE_RANGES), start=1):
+        a, t, s = g.fixed_extent, g.thigh_extent, g.shin_extent
+        # the axis h x d (h the leg direction, d down) with the sign the standard
+        # ant uses: positive angles lower the shins of legs 1 and 4, negative 2 and 3
+        ankle_axis = {1: "-1 1 0", 2: "1 1 0", 3: "-1 1 0", 4: "1 1 0"}[k]
+        out += [
+            f'  <body name="{prefix}leg{k}">',
+            f'    <geom name="{prefix}fixed{k}" type="capsule" size="{_f(g.leg_radius)}" '
+            f'fromto="0 0 0 {_f(sx * a)} {_f(sy * a)} 0"/>',
+            f'    <body name="{prefix}thigh{k}" pos="{_f(sx * a)} {_f(sy * a)} 0">',
+            f'      <joint name="{prefix}hip_{k}" type="hinge" axis="0 0 1" range="{_f(HIP_RANGE[0])} {_f(HIP_RANGE[1])}"/>',
+            f'      <geom name="{prefix}thigh{k}_geom" type="capsule" size="{_f(g.leg_radius)}" '
+            f'fromto="0 0 0 {_f(sx * t)} {_f(sy * t)} 0"/>',
+            f'      <body name="{prefix}shin{k}" pos="{_f(sx * t)} {_f(sy * t)} 0">',
+            f'        <joint name="{prefix}ankle_{k}" type="hinge" axis="{ankle_axis}" range="{_f(ankle[0])} {_f(ankle[1])}"/>',
+            f'        <geom name="{prefix}shin{k}_geom" type="capsule" size="{_f(g.leg_radius)}" '
+            f'fromto="0 0 0 {_f(sx * s)} {_f(sy * s)} 0"/>',
+            f'        <geom name="{prefix}foot{k}" type="sphere" size="{_f(g.foot_radius)}" '
+            f'pos="{_f(sx * s)} {_f(sy * s)} 0" mass="0" contype="0" conaffinity="1"/>',
+            "      </body>",
+            "    </body>",
+            "  </body>",
+        ]
+    out.append("</body>")
+    return "\n".join(out)
+
+
+def _ant_pairs(prefixes: list[str]) -> list[str]:
+    lines = []
+    parts = lambda p: [f"{p}torso_geom"] + [f"{p}shin{k}_geom" for k in range(1, N_FEET + 1)]  # noqa: E731
+    for i, a in enumerate(prefixes):
+        for b in prefixes[i + 1 :]:
+            for ga in parts(a):
+                for gb in parts(b):
+                    lines.append(f'<pair geom1="{ga}" geom2="{gb}" condim="1"/>')
+    return lines
+
+
+def swarm_mjcf(
+    positions: np.ndarray,
+    geometry: AntGeometry = AntGeometry(),
+    timestep: float = ANTBULLET_DT / 4,
+    max_ant_pairs: int = 8,
+    ant_contacts: bool = True,
+) -> str:
+    """The MJCF document: floor, ``len(positions)`` ants (prefixes ``ant0_`` ...), motors, pairs."""
+    g = geometry
+    prefixes = [f"ant{i}_" for i in range(len(positions))]
+    ants = "\n".join(ant_mjcf(p, xy, g) for p, xy in zip(prefixes, positions))
+    motors = []
+    for p in prefixes:
+        for k in range(1, N_FEET + 1):
+            for joint in (f"hip_{k}", f"ankle_{k}"):
+                motors.append(f'<motor name="{p}{joint}" joint="{p}{joint}" gear="{_f(g.gear)}" ctrlrange="-1 1" ctrllimited="true"/>')
+    pairs = _ant_pairs(prefixes) if ant_contacts else []
+    custom = f'<custom><numeric name="max_geom_pairs" data="{int(max_ant_pairs)}"/></custom>' if pairs else ""
+    return f"""<mujoco model="ant_swarm">
+  <compiler angle="degree" inertiafromgeom="true"/>
+  <option timestep="{_f(timestep)}"/>
+  {custom}
+  <default>
+    <joint limited="true" armature="{_f(g.armature)}" damping="{_f(g.damping)}"/>
+    <geom contype="0" conaffinity="0" condim="3" density="{_f(g.density)}" friction="1 0.5 0.5" rgba="0.8 0.6 0.4 1"/>
+  </default>
+  <worldbody>
+    <light directional="true" pos="0 0 3" dir="0 0 -1"/>
+    <geom name="floor" type="plane" size="0 0 0.05" contype="1" conaffinity="0" rgba="0.6 0.6 0.6 1"/>
+{ants}
+  </worldbody>
+  <contact>
+    {chr(10).join(pairs)}
+  </contact>
+  <actuator>
+    {chr(10).join(motors)}
+  </actuator>
+</mujoco>
+"""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class AntSwarmModel:
+    """A compiled ant swarm and where each ant lives in it (host-side numpy index tables).
+
+    Per-ant tables have a leading axis of ``n_ants``; joints, dofs and actuators are
+    in the order hip_1, ankle_1, ..., hip_4, ankle_4; feet in leg order 1..4.
+    """
+
+    xml: str
+    model: mujoco.MjModel
+    geometry: AntGeometry
+    start_xy: np.ndarray  # f64[n, 2]: torso positions of the formation
+    root_qpos: np.ndarray  # i32[n]: qpos address of each free joint (x, y, z, qw, qx, qy, qz)
+    root_dof: np.ndarray  # i32[n]: dof address of each free joint (vx, vy, vz world; wx, wy, wz local)
+    hinge_qpos: np.ndarray  # i32[n, 8]
+    hinge_dof: np.ndarray  # i32[n, 8]
+    hinge_range: np.ndarray  # f64[8, 2]: radians, the same for every ant
+    actuator: np.ndarray  # i32[n, 8]
+    torso_body: np.ndarray  # i32[n]
+    ant_bodies: np.ndarray  # i32[n, 13]: torso and the 12 leg bodies of each ant
+    foot_geom: np.ndarray  # i32[n, 4]
+    qpos_init: np.ndarray  # f64[nq]: the start pose (hips 0, ankles at rest, feet ``drop`` above the floor)
+
+    @property
+    def n_ants(self) -> int:
+        return len(self.start_xy)
+
+    @property
+    def hinge_qpos_init(self) -> np.ndarray:
+        """f64[8]: one ant's joint angles in the start pose."""
+        return self.qpos_init[self.hinge_qpos[0]]
+
+
+@functools.lru_cache(maxsize=16)
+def build(
+    spacing: float = 2.0,
+    timestep: float = ANTBULLET_DT / 4,
+    geometry: AntGeometry = AntGeometry(),
+    max_ant_pairs: int = 8,
+    ant_contacts: bool = True,
+    n_ants: int = 5,
+) -> AntSwarmModel:
+    """Compile the cross of five ants (cached: the same arguments give the same object).
+
+    ``n_ants < 5`` keeps the first ants of the cross (centre first); for tests.
+    """
+    if not 1 <= n_ants <= 5:
+        raise ValueError(f"the cross holds 1 to 5 ants, got {n_ants}")
+    positions = cross_formation(spacing)[:n_ants]
+    xml = swarm_mjcf(positions, geometry, timestep, max_ant_pairs, ant_contacts)
+    model = mujoco.MjModel.from_xml_string(xml)
+    n = n_ants
+
+    def ids(kind, names):
+        out = np.asarray([mujoco.mj_name2id(model, kind, name) for name in names], np.int32)
+        if out.min() < 0:  # pragma: no cover - a builder bug
+            raise RuntimeError(f"missing {names}")
+        return out
+
+    J, B, G, A = mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_GEOM, mujoco.mjtObj.mjOBJ_ACTUATOR
+    joint_names = [f"{j}_{k}" for k in range(1, N_FEET + 1) for j in ("hip", "ankle")]
+    roots = ids(J, [f"ant{i}_root" for i in range(n)])
+    hinges = np.stack([ids(J, [f"ant{i}_{j}" for j in joint_names]) for i in range(n)])
+    bodies = np.stack([
+        ids(B, [f"ant{i}_torso"] + [f"ant{i}_{part}{k}" for k in range(1, N_FEET + 1) for part in ("leg", "thigh", "shin")])
+        for i in range(n)
+    ])
+    qpos = model.qpos0.copy()
+    rest = np.array([0.0 if j.startswith("hip") else math.copysign(math.radians(geometry.ankle_rest), ANKLE_RANGES[int(j[-1]) - 1][0])
+                     for j in joint_names])
+    for i in range(n):
+        qpos[model.jnt_qposadr[hinges[i]]] = rest
+    return AntSwarmModel(
+        xml=xml,
+        model=model,
+        geometry=geometry,
+        start_xy=positions,
+        root_qpos=model.jnt_qposadr[roots].astype(np.int32),
+        root_dof=model.jnt_dofadr[roots].astype(np.int32),
+        hinge_qpos=model.jnt_qposadr[hinges].astype(np.int32),
+        hinge_dof=model.jnt_dofadr[hinges].astype(np.int32),
+        hinge_range=model.jnt_range[hinges[0]].astype(np.float64),
+        actuator=np.stack([ids(A, [f"ant{i}_{j}" for j in joint_names]) for i in range(n)]),
+        torso_body=bodies[:, 0].copy(),
+        ant_bodies=bodies,
+        foot_geom=np.stack([ids(G, [f"ant{i}_foot{k}" for k in range(1, N_FEET + 1)]) for i in range(n)]),
+        qpos_init=qpos,
+    )

@@ -1,0 +1,419 @@
+"""Aggregation while locomoting: five AntBullet robots, one shared controller (MJX).
+
+Pagliuca, Vitanza et al., "Enhancing Aggregation in Locomotor Multi-Agent Systems:
+a Theoretical Framework" (seed 004), §3-4, Tables 2-3, eqs. 1-6:
+
+- five standard ants (:mod:`evojax_swarm.physics.mjx.ants`) start in a cross, one
+  genome cloned on every ant (homogeneous, ``team_size == 1``): an MLP
+  28 -> 50 tanh -> 8 linear (Table 3);
+- control step 0.0165 s = 4 physics steps of 0.0165 / 4 s (AntBullet's frame skip);
+  episodes of up to ``n_steps = 1000`` control steps, ended when any ant falls:
+  torso height below 0.26 m (AntBullet's "alive" test: the torso sphere has a
+  radius of 0.25 m and scrapes the floor). A fixed-length masked scan: from the
+  step in which an ant falls (that step still scores, as in AntBullet's loop) the
+  world is frozen and nothing more is scored; a non-finite physics step counts as
+  a fall and is discarded;
+- noise: every hinge starts at its rest angle + U(-0.1, 0.1) rad (§4, "a small
+  amount of noise is added to the joints' initial positions"; AntBullet's reset);
+  observations get U(-0.1, 0.1) and motor outputs U(-0.01, 0.01) (Table 3's
+  "input noise" / "output noise"; the paper's §4 ties "input noise" to the
+  joints' initial positions, so ``obs_noise = 0`` reads Table 3 that way).
+
+Observation of one ant, f32[28] (Table 2 = AntBullet's state; clipped to [-5, 5]):
+
+==========  ==============================================  ====================
+index       input                                           units
+==========  ==============================================  ====================
+0           z - z_init: torso height minus its start value   m
+1, 2        sin, cos of angle_to_target                      -
+3, 4, 5     0.3 v_x, 0.3 v_y, 0.3 v_z: torso velocity in     0.3 m/s
+            the heading frame (world frame turned by -yaw)
+6, 7        roll, pitch of the torso (Z-Y-X Euler angles)    rad
+8 + 2j      position of joint j scaled onto [-1, 1] over     -
+            its range: 2 (q - mid) / (hi - lo)
+9 + 2j      0.1 x angular velocity of joint j                0.1 rad/s
+24..27      foot contact with the floor (1/0): legs 1..4     -
+            (front_left, front_right, left_back, right_back)
+==========  ==============================================  ====================
+
+Joints j = 0..7 are hip_1, ankle_1, ..., hip_4, ankle_4; output j drives joint j
+(motor value m_j clipped to [-1, 1], torque 150 m_j N m). angle_to_target =
+atan2(t_y - y, t_x - x) - yaw, with (x, y) the ant's position: the mean of the
+centres of mass of its 13 bodies (AntBullet's ``body_xyz``), and the walk target
+t = (1000, 0) m (AntBullet's, shared by the five ants: they walk towards +x).
+A foot touches the floor when its sphere penetrates it (the contact MuJoCo makes).
+Positions and foot contacts are read from the last physics substep's kinematics
+(4 ms old); heights, attitudes and velocities from the current state.
+
+Fitness (per control step, per ant i, summed over the episode; eqs. 2-6):
+
+- P_i = ||pos_i(t) - pos_i(t-1)|| / dt: eq. 2's displacement in AntBullet's
+  units (its progress is a potential difference divided by the control step;
+  the paper's reported fitness, ~1770 over at most 1000 steps with J ~ -0.25 per
+  step, needs P ~ 2 per step: metres per second, not metres per 16.5 ms step).
+  ``progress = "target"`` instead rewards AntBullet's progress towards the target,
+  (|t - pos(t-1)| - |t - pos(t)|) / dt, the reading under which the paper's
+  "moving towards mates decreases P" holds;
+- D_i = exp(-100 mean_{j != i} |1.5 m - d_ij|) (eq. 5), d_ij the planar distance;
+- S_i = -0.01 mean_j m_j^2 (eq. 3);  J_i = -0.1 N_j, N_j the joints of ant i
+  with |scaled position| > 0.99 (eq. 4, AntBullet's joints-at-limit count);
+- F = (1/N) sum_i (P_i + D_i + S_i + J_i) (eq. 6, no 0.01 bonus).
+
+Every component is returned on its own (``components``: F, P, D, S, J, D_wide,
+steps, fallen; means over the five ants of episode sums), so the trainer logs them
+per generation (``mean/P`` ...).
+
+``fitness_variant = "cohesion"`` (ours). Why eq. 6 cannot produce aggregation:
+(a) the kernel: exp(-100 x) is 1/e at a mean deviation of 1 cm. Five planar ants
+cannot all keep their four mates at 1.5 m: at most one of them (the centre of a
+cross of arm 1.5 m) can, so the swarm-mean D is at most ~0.2 per step, and the
+2 m start cross gives exp(-50) ~ 2e-22: no gradient anywhere an ES can sample,
+against P ~ 2 per step. (b) The terms add: locomotion pays the same whether an
+ant walks with its mates or away from them. The variant fixes both:
+D_wide_i = exp(-mean_{j != i} |1.5 - d_ij| / w), w = ``kernel_width`` = 0.5 m (the
+start cross gets 0.37 for the centre ant, 0.06 for the others, and every 10 cm
+of drift changes it by ~20%), and it *gates* locomotion::
+
+    F_cohesion = (1/N) sum_i (P_i * D_wide_i + S_i + J_i)
+
+so an ant is paid for walking in proportion to how well it keeps the target
+distance from its mates: drifting away or scattering lowers everyone's pay, and
+aggregation becomes the way to earn locomotion reward, not its competitor. A
+swarm that stands still earns nothing from cohesion alone, so the optimum is to
+locomote *together*. Note that Table 2 gives an ant no sensor of its mates (only
+proprioception and the target bearing): under either fitness the homogeneous
+controller can keep the swarm together only by making every ant walk the same
+straight course at the same speed (which the variant rewards and eq. 6 does not),
+or through contacts; a nearer common ``target`` makes the courses converge.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from mujoco import mjx
+
+from evojax_swarm import struct
+from evojax_swarm.physics.mjx import ants as ants_lib
+from evojax_swarm.physics.mjx import stepping
+from evojax_swarm.rollout import EpisodeTask, rollout
+from evojax_swarm.tasks.base import register_task
+
+Array = jax.Array
+
+__all__ = ["AntAggregation", "AntWorld", "post_evaluate", "torso_tracks", "quat_to_rpy", "FITNESS_VARIANTS"]
+
+FITNESS_VARIANTS = ("paper", "cohesion")
+PROGRESS = ("displacement", "target")
+OBS_DIM = 28
+
+
+@struct.dataclass
+class AntWorld:
+    data: mjx.Data
+    z_init: Array  # f32[n]: torso heights at the start (input 0)
+    xy: Array  # f32[n, 2]: ant positions, mean of the bodies' centres of mass
+    alive: Array  # bool[]: no ant has fallen yet
+
+
+def quat_to_rpy(quat: Array) -> Array:
+    """(w, x, y, z) -> (roll, pitch, yaw): R = Rz(yaw) Ry(pitch) Rx(roll) (PyBullet's convention)."""
+    w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
+    roll = jnp.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = jnp.arcsin(jnp.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+    yaw = jnp.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return jnp.stack([roll, pitch, yaw], axis=-1)
+
+
+def pair_deviation(xy: Array, target_distance: float) -> Array:
+    """f32[n, 2] -> f32[n]: mean over the mates j != i of |target_distance - d_ij| (eq. 5's exponent)."""
+    n = xy.shape[0]
+    diff = xy[:, None, :] - xy[None, :, :]
+    # sqrt of a padded square: the diagonal (d_ii = 0) would give a NaN gradient, and it is masked anyway
+    off = ~jnp.eye(n, dtype=bool)
+    dist = jnp.sqrt(jnp.where(off, jnp.sum(diff * diff, axis=-1), 1.0))
+    return jnp.sum(jnp.where(off, jnp.abs(target_distance - dist), 0.0), axis=1) / max(n - 1, 1)
+
+
+@register_task("ant_aggregation")
+@dataclasses.dataclass(frozen=True)
+class AntAggregation(EpisodeTask):
+    """Five ants aggregating while they walk; one genome cloned on every ant."""
+
+    n_agents: int = 5
+    n_steps: int = 1000
+    spacing: float = 2.0  # m, centre of the cross to each outer ant
+    control_dt: float = ants_lib.ANTBULLET_DT
+    n_substeps: int = 4
+    fall_height: float = 0.26  # m: torso below it = fallen
+    joint_noise: float = 0.1  # rad, U(-a, a) on every hinge at reset
+    obs_noise: float = 0.1  # U(-a, a) on every input
+    action_noise: float = 0.01  # U(-a, a) on every output
+    obs_clip: float = 5.0
+    target: tuple[float, float] = (1000.0, 0.0)  # m: walk target of every ant
+    target_distance: float = 1.5  # m (eq. 5)
+    kernel_rate: float = 100.0  # 1/m (eq. 5)
+    fitness_variant: str = "paper"
+    kernel_width: float = 0.5  # m: the "cohesion" variant's kernel
+    progress: str = "displacement"
+    ant_contacts: bool = True
+    max_ant_pairs: int = 8  # ant-ant geom pairs kept per geom-type group (MJX broad phase)
+    solver: str = "newton"
+    solver_iterations: int = 4  # 1 is unstable for the ant (physics.mjx.ants)
+    ls_iterations: int = 8
+    jacobian: str = "auto"
+    cholesky: str = "auto"
+
+    default_policy = ("mlp", {"n_hidden": 50, "hidden_activation": "tanh", "output_activation": "linear"})
+
+    def __post_init__(self):
+        if not 2 <= self.n_agents <= 5:
+            raise ValueError(f"the cross holds 2 to 5 ants, got n_agents={self.n_agents}")
+        if self.fitness_variant not in FITNESS_VARIANTS:
+            raise ValueError(f"fitness_variant must be one of {FITNESS_VARIANTS}, got {self.fitness_variant!r}")
+        if self.progress not in PROGRESS:
+            raise ValueError(f"progress must be one of {PROGRESS}, got {self.progress!r}")
+        if self.n_substeps < 1:
+            raise ValueError(f"n_substeps must be >= 1, got {self.n_substeps}")
+        if self.control_dt <= 0 or self.kernel_width <= 0 or self.kernel_rate <= 0:
+            raise ValueError("control_dt, kernel_width and kernel_rate must be > 0")
+        if len(self.target) != 2:
+            raise ValueError(f"target is (x, y), got {self.target!r}")
+        if self.spacing < 1.5:
+            raise ValueError(f"spacing {self.spacing} m: neighbours' feet would interlock at the start (>= 1.5)")
+        object.__setattr__(self, "target", tuple(float(t) for t in self.target))
+        self.solver_options  # noqa: B018  (validates the solver fields now, not at trace time)
+        super().__post_init__()
+
+    # -- structure ------------------------------------------------------------------
+    @property
+    def obs_dim(self) -> int:
+        return OBS_DIM
+
+    @property
+    def act_dim(self) -> int:
+        return ants_lib.N_JOINTS
+
+    @property
+    def physics_dt(self) -> float:
+        return self.control_dt / self.n_substeps
+
+    @property
+    def swarm(self) -> ants_lib.AntSwarmModel:
+        return ants_lib.build(self.spacing, self.physics_dt, ants_lib.AntGeometry(), self.max_ant_pairs,
+                              self.ant_contacts, self.n_agents)
+
+    @property
+    def solver_options(self) -> stepping.SolverOptions:
+        return stepping.SolverOptions(self.solver, self.solver_iterations, self.ls_iterations, self.jacobian, self.cholesky)
+
+    @property
+    def mjx_model(self) -> mjx.Model:
+        return _mjx_model(self.swarm, self.solver_options, jax.default_backend())
+
+    # -- the world ----------------------------------------------------------------
+    def ant_xy(self, data: mjx.Data) -> Array:
+        """f32[n, 2]: mean of the centres of mass of each ant's bodies (AntBullet's body_xyz)."""
+        return jnp.mean(data.xipos[jnp.asarray(self.swarm.ant_bodies)][..., :2], axis=1)
+
+    def reset(self, key: Array) -> AntWorld:
+        sw, mx = self.swarm, self.mjx_model
+        hinges = jnp.asarray(sw.hinge_qpos).reshape(-1)
+        noise = jax.random.uniform(key, hinges.shape, minval=-self.joint_noise, maxval=self.joint_noise)
+        qpos = jnp.asarray(sw.qpos_init, jnp.float32).at[hinges].add(noise)
+        data = mjx.kinematics(mx, mjx.make_data(mx).replace(qpos=qpos))
+        return AntWorld(data=data, z_init=qpos[jnp.asarray(sw.root_qpos) + 2], xy=self.ant_xy(data),
+                        alive=jnp.array(True))
+
+    def joint_positions(self, data: mjx.Data) -> Array:
+        """f32[n, 8]: joint angles scaled onto [-1, 1] over their ranges."""
+        rng = jnp.asarray(self.swarm.hinge_range, jnp.float32)
+        mid, half = 0.5 * (rng[:, 0] + rng[:, 1]), 0.5 * (rng[:, 1] - rng[:, 0])
+        return (data.qpos[jnp.asarray(self.swarm.hinge_qpos)] - mid) / half
+
+    def sensors(self, world: AntWorld) -> Array:
+        """The noise-free, clipped Table 2 inputs: f32[n, 28] (indices in the module docstring)."""
+        sw, data = self.swarm, world.data
+        root = data.qpos[jnp.asarray(sw.root_qpos)[:, None] + jnp.arange(7)]
+        velocity = data.qvel[jnp.asarray(sw.root_dof)[:, None] + jnp.arange(3)]  # world frame
+        rpy = quat_to_rpy(root[:, 3:7])
+        yaw = rpy[:, 2]
+        to_target = jnp.asarray(self.target, jnp.float32) - world.xy
+        angle = jnp.arctan2(to_target[:, 1], to_target[:, 0]) - yaw
+        c, s = jnp.cos(yaw), jnp.sin(yaw)
+        v_heading = jnp.stack([c * velocity[:, 0] + s * velocity[:, 1], -s * velocity[:, 0] + c * velocity[:, 1],
+                               velocity[:, 2]], axis=1)
+        joints = jnp.stack([self.joint_positions(data), 0.1 * data.qvel[jnp.asarray(sw.hinge_dof)]], axis=-1)
+        foot_gap = data.geom_xpos[jnp.asarray(sw.foot_geom)][..., 2] - sw.geometry.foot_radius
+        contact = (foot_gap < 0.0).astype(jnp.float32)
+        obs = jnp.concatenate([
+            (root[:, 2] - world.z_init)[:, None],
+            jnp.sin(angle)[:, None],
+            jnp.cos(angle)[:, None],
+            0.3 * v_heading,
+            rpy[:, :2],
+            joints.reshape(self.n_agents, 2 * ants_lib.N_JOINTS),
+            contact,
+        ], axis=1)
+        return jnp.clip(obs, -self.obs_clip, self.obs_clip)
+
+    def observe(self, key: Array, world: AntWorld) -> Array:
+        obs = self.sensors(world)
+        return obs + jax.random.uniform(key, obs.shape, minval=-self.obs_noise, maxval=self.obs_noise)
+
+    def act(self, key: Array, world: AntWorld, thetas: Array, obs: Array) -> Array:
+        actions = jax.vmap(self.policy.apply)(thetas, obs)
+        return actions + jax.random.uniform(key, actions.shape, minval=-self.action_noise, maxval=self.action_noise)
+
+    def step(self, key: Array, world: AntWorld, actions: Array) -> AntWorld:
+        del key  # the physics is deterministic; the noise is drawn in observe and act
+        sw = self.swarm
+        motors = jnp.clip(actions, -1.0, 1.0)
+        ctrl = jnp.zeros(sw.model.nu, jnp.float32).at[jnp.asarray(sw.actuator).reshape(-1)].set(motors.reshape(-1))
+        new = stepping.substeps(self.mjx_model, world.data.replace(ctrl=ctrl), self.n_substeps, self.solver_options)
+        finite = jnp.all(jnp.isfinite(new.qpos)) & jnp.all(jnp.isfinite(new.qvel))
+        keep = world.alive & finite  # a fallen world stays frozen; a blown-up step is discarded
+        data = jax.tree.map(lambda a, b: jnp.where(keep, a, b), new, world.data)
+        height = data.qpos[jnp.asarray(sw.root_qpos) + 2]
+        alive = keep & jnp.all(height >= self.fall_height)
+        return AntWorld(data=data, z_init=world.z_init, xy=self.ant_xy(data), alive=alive)
+
+    # -- fitness ------------------------------------------------------------------
+    def step_rewards(self, xy: Array, new_xy: Array, motors: Array, joint_positions: Array) -> dict:
+        """Eqs. 2-5 for one control step, per ant (f32[n] each).
+
+        xy, new_xy: f32[n, 2] positions before and after; motors: f32[n, 8] in [-1, 1];
+        joint_positions: f32[n, 8] after the step, scaled onto [-1, 1].
+        """
+        if self.progress == "displacement":
+            p = jnp.linalg.norm(new_xy - xy, axis=1) / self.control_dt
+        else:
+            t = jnp.asarray(self.target, jnp.float32)
+            p = (jnp.linalg.norm(t - xy, axis=1) - jnp.linalg.norm(t - new_xy, axis=1)) / self.control_dt
+        deviation = pair_deviation(new_xy, self.target_distance)
+        return {
+            "P": p,
+            "D": jnp.exp(-self.kernel_rate * deviation),
+            "S": -0.01 * jnp.mean(motors * motors, axis=1),
+            "J": -0.1 * jnp.sum(jnp.abs(joint_positions) > 0.99, axis=1).astype(jnp.float32),
+            "D_wide": jnp.exp(-deviation / self.kernel_width),
+        }
+
+    def step_fitness(self, r: dict) -> Array:
+        """F per ant for one step: eq. 6's summand, or the cohesion variant's."""
+        if self.fitness_variant == "paper":
+            return r["P"] + r["D"] + r["S"] + r["J"]
+        return r["P"] * r["D_wide"] + r["S"] + r["J"]
+
+    def init_score(self, world: AntWorld):
+        zero = jnp.zeros(self.n_agents, jnp.float32)
+        return {"F": zero, "P": zero, "D": zero, "S": zero, "J": zero, "D_wide": zero, "PD": zero,
+                "steps": jnp.zeros((), jnp.float32)}
+
+    def score(self, score, world: AntWorld, new_world: AntWorld, actions: Array):
+        r = self.step_rewards(world.xy, new_world.xy, jnp.clip(actions, -1.0, 1.0), self.joint_positions(new_world.data))
+        r["PD"] = r["P"] * r["D_wide"]
+        r["F"] = self.step_fitness(r)
+        live = world.alive.astype(jnp.float32)  # the step in which an ant falls still counts
+        out = {k: score[k] + live * r[k] for k in r}
+        out["steps"] = score["steps"] + live
+        return out
+
+    def finalize(self, score, world: AntWorld):
+        components = {k: jnp.mean(v)[None] for k, v in score.items() if k != "steps"}
+        components["steps"] = score["steps"][None]
+        components["fallen"] = (~world.alive).astype(jnp.float32)[None]
+        return components["F"], components
+
+    # -- pictures -------------------------------------------------------------------
+    def render_best(self, out_dir, theta: Array, key: Array) -> list[Path]:
+        path = Path(out_dir) / "ant_tracks.png"
+        tracks, alive = torso_tracks(self, jnp.asarray(theta), key)
+        plot_tracks({"best": (tracks, alive)}, path, self)
+        return [path]
+
+
+@functools.lru_cache(maxsize=16)
+def _mjx_model(swarm: ants_lib.AntSwarmModel, options: stepping.SolverOptions, backend: str) -> mjx.Model:
+    with jax.ensure_compile_time_eval():  # concrete arrays even when first asked for during a trace
+        return stepping.put_model(swarm.model, options, backend)
+
+
+# -- post-evaluation and trajectories ------------------------------------------------
+_POST: dict = {}
+
+
+def post_evaluate(task: AntAggregation, policy, theta: Array, key: Array, n_episodes: int = 3):
+    """Post-evaluate one genome over ``n_episodes`` fresh episodes (the paper: 3). Jitted, cached.
+
+    ``policy`` replaces the task's policy when it differs (``None``: the task's own).
+    Returns (fitness f32[n_episodes], components {name: f32[n_episodes]}).
+    """
+    if policy is not None and policy != task.policy:
+        task = dataclasses.replace(task, policy=policy)
+    fn = _POST.get((task, n_episodes))
+    if fn is None:
+
+        def run(key, theta):
+            ev = jax.vmap(lambda k: task.evaluate(k, theta[None]))(jax.random.split(key, n_episodes))
+            return ev.fitness[:, 0], {k: v[:, 0] for k, v in ev.components.items()}
+
+        fn = _POST[task, n_episodes] = jax.jit(run)
+    return fn(key, jnp.asarray(theta, jnp.float32))
+
+
+def _record_every(n_steps: int, frames: int = 200) -> int:
+    every = max(1, n_steps // frames)
+    while n_steps % every:
+        every -= 1
+    return every
+
+
+_TRACKS: dict = {}
+
+
+def torso_tracks(task: AntAggregation, theta: Array, key: Array):
+    """One episode of ``theta``: (positions f32[T, n, 2], alive bool[T]) every few steps (T <= 200)."""
+    every = _record_every(task.n_steps)
+    fn = _TRACKS.get(task)
+    if fn is None:
+
+        def run(key, theta):
+            _, _, traj = rollout(task, key, theta[None], record_every=every)
+            return traj.xy, traj.alive
+
+        fn = _TRACKS[task] = jax.jit(run)
+    xy, alive = fn(key, jnp.asarray(theta, jnp.float32))
+    return np.asarray(xy), np.asarray(alive)
+
+
+def plot_tracks(runs: dict, path, task: AntAggregation) -> None:
+    """Top view of the ants' paths (seed 004, Fig. 5): one panel per entry of ``runs``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(runs), figsize=(4.6 * len(runs), 4.2), dpi=110, squeeze=False)
+    colors = plt.get_cmap("tab10").colors
+    for ax, (label, (xy, alive)) in zip(axes[0], runs.items()):
+        last = int(np.argmin(alive)) if not alive.all() else len(alive) - 1
+        for i in range(xy.shape[1]):
+            ax.plot(xy[: last + 1, i, 0], xy[: last + 1, i, 1], color=colors[i % 10], lw=1.2, label=f"ant {i}")
+            ax.plot(*xy[0, i], "o", color=colors[i % 10], ms=4)
+            ax.plot(*xy[last, i], "s", color=colors[i % 10], ms=4)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.set_title(f"{label}" + ("" if alive.all() else " (a fall ended it)"), fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

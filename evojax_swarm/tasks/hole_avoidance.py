@@ -1,0 +1,400 @@
+"""Hole avoidance: a swarm-bot explores an arena with holes without falling (MJX).
+
+Trianni, Nolfi & Dorigo 2006, "Hole avoidance: experiments in coordinated motion on
+rough terrain" (seed 002), §2, on the s-bot of Baldassarre et al. 2006 (IEEE TSMC-B,
+§II; :mod:`evojax_swarm.tasks.coordinated_motion`, whose physics, traction sensor
+and motor mapping this task reuses unchanged).
+
+What the paper fixes, and where it is here
+-------------------------------------------
+- 4 s-bots rigidly linked in a line (``formation="line"``, ``links="rigid"``: one
+  rigid body, :mod:`evojax_swarm.physics.mjx.formations`).
+- A perceptron per s-bot, the same genome cloned on all four: 8 inputs (4 ground
+  sensors, then the 4 traction inputs l, r, f, b of eq. 2 of TSMC-B) + bias -> 2
+  sigmoid outputs, 18 weights; outputs scaled onto [-w_M, w_M]; turret-chassis motor
+  at k (w_l - w_r) (:meth:`CoordinatedMotion.motor_commands`).
+- Max wheel speed "10 rad/s, which corresponds to a maximum speed of the s-bot of
+  0.15 m/s". What the task geometry depends on is the linear speed (arena and zones
+  against the distance covered), and our s-bot's wheel radius is the TSMC-B one
+  (r_w = 2.19 cm, not the 1.5 cm of this paper's model), so ``max_wheel_speed``
+  defaults to 0.15 m/s / r_w = 6.85 rad/s (measured: 0.148 m/s for a straight line).
+- The turret motor: the paper says "half of the difference" of the wheel speeds;
+  TSMC-B says k = r_w / d_w, the ratio at which the turret stays still in the world
+  while the chassis turns in place. We keep TSMC-B's k = r_w / d_w (0.243 for our
+  s-bot), the kinematically matched value, as :mod:`.coordinated_motion` does; the
+  paper's 1/2 is its own model's constant, whose d_w it does not give.
+- Arena: a square of 3 m with 4 evenly distributed square holes of 60 cm.
+  The holes are centred at (±``hole_offset``, ±``hole_offset``) with
+  ``hole_offset = 0.6`` m: the arena is then the 5 x 5 grid of the paper's 60 cm
+  exploration zones with the holes on zones (1, 1), (1, 3), (3, 1), (3, 3), so every
+  corridor (between two holes, and between a hole and the border) is exactly one
+  zone wide — "evenly distributed" in the one layout where the gaps are all equal
+  (centres at ±0.75 m, the quadrant centres, leave 45 cm to the border and 90 cm
+  between holes). ``hole_offset = 0.75`` gives that layout. Outside the arena is a
+  drop too (the border is open: Fig. 3a's "square arena without holes, but with
+  open borders" is the same arena with ``hole_size = 0``).
+- Ground sensors: "4 ground sensors, which are infrared proximity sensors evenly
+  distributed around the chassis of the s-bot and pointed toward the ground"
+  (also TSMC-B Fig. 1: "four proximity sensors oriented toward the ground" on the
+  chassis). They rotate with the chassis; placement is ``ground_sensor_angles``
+  (degrees in the chassis frame, x front, y left; default 45, 135, 225, 315 =
+  front-left, back-left, back-right, front-right: a forward-moving s-bot that
+  meets an edge at an angle learns on which side it is) on a circle of
+  ``ground_sensor_radius`` = 6 cm around the chassis centre, just outside the
+  wheels (±4.5 cm) and the turret (5.8 cm), so an edge is seen before a wheel
+  reaches it (Fig. 1b draws them as "lines exiting from the s-bot"). A sensor reads
+  1 where the point of the floor below it exists and 0 over a hole or outside the
+  arena, plus uniform noise in ±``ground_noise`` (clipped to [0, 1]): an IR sensor
+  pointed at the floor sees a step in reflected light at an edge.
+- Fitness, per epoch: F_e = (F_e1 + F_e2) / 2 with two sub-epochs run back to back
+  in one episode of ``n_steps = e1_steps + e2_steps = 150 + 200`` cycles of 100 ms:
+  e1 (cycles 0-149): flat ground without holes or border, chassis randomly
+  oriented, F_e1 = ||c(T_e1) - c(0)|| / D_M(T_e1) (the coordinated-motion fitness,
+  capped at 1), c the centroid of the s-bots; then the world is re-initialised
+  (step 150 starts from a fresh ``mjx.Data``): e2 (cycles 150-349): at the arena
+  centre, chain randomly oriented, every chassis the same random orientation;
+  F_e2 = F_s F_x, F_s = 1 if no fall during e2 else 0, F_x = (zones visited by the
+  swarm-bot centroid) / 25. The trainer averages F_e over M = 5 epochs
+  ([trainer] n_trials = 5).
+
+Where the paper is silent (our assumptions)
+-------------------------------------------
+- *What a fall is.* The floor here is MuJoCo's flat plane everywhere; holes exist
+  only geometrically. A swarm-bot has fallen as soon as the chassis centre of any
+  s-bot (``fall_rule="sbot"``) is over a hole or outside the arena: from then on at
+  least half of that s-bot's support would be in the air, which is where our flat
+  floor stops being the paper's world. ``fall_rule="centroid"`` (the swarm-bot's
+  centroid over a hole: the rigid chain tips) is the permissive alternative. A
+  wheel or caster over the edge with the chassis centre still on the ground is not
+  a fall (the paper's s-bots turn "even when partially suspended"), but our wheels
+  keep their traction there. Once fallen, the world is frozen (the physics state of
+  the fall is kept for the remaining steps: a masked fixed-length scan) and scoring
+  stops.
+- *Zones visited by whom.* The paper: "the arena is virtually divided in 25 square
+  zones of 60 cm side. The genotype is rewarded proportionally to the percentage
+  of visited zones" (details in its ref. [11], not available). We count the zone of
+  the swarm-bot centroid at every control step of e2, the start zone included, and
+  divide by 25. The 4 hole zones cannot be visited without a fall, and at 0.15 m/s
+  for 20 s a swarm-bot covers 3 m, so F_x of a perfect walk is far below 1
+  (footnote 4 of the paper suggests its e2 maximum was reachable, so its
+  normalisation probably differed; Table 1's 0.58-0.69 cannot be compared
+  one-to-one).
+- *e1 arena.* "a flat environment": unbounded flat ground, ground sensors read 1.
+- *Ground sensor noise* (5%, uniform) mirrors the traction sensor's; the paper
+  gives none. Traction saturation and noise are the coordinated-motion ones.
+- *Epochs.* M = 5 epochs per genotype, stated by the paper; post-evaluation over
+  100 epochs with :func:`post_evaluate` (Table 1).
+
+``post_evaluate(task, theta, key, n_epochs)`` runs one genome over many epochs in
+one compiled call and returns per-epoch fitness and components.
+
+Cost (2-core CPU shared with other jobs, load average 4-6): one generation of the
+scenario (100 genotypes x 5 epochs x 350 cycles x 10 physics steps = 1.75M
+env-steps) runs in 89 s (19.7k env-steps/s) after a first call of 154 s with the
+compilation; 100 generations are about 2.5 h on this CPU.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+from mujoco import mjx
+
+from evojax_swarm import struct
+from evojax_swarm.physics.mjx import sensors, stepping
+from evojax_swarm.tasks.base import register_task
+from evojax_swarm.tasks.coordinated_motion import CoordinatedMotion
+
+Array = jax.Array
+
+__all__ = ["HoleAvoidance", "HoleWorld", "post_evaluate", "on_ground", "zone_of"]
+
+FALL_RULES = ("sbot", "centroid")
+
+
+@struct.dataclass
+class HoleWorld:
+    data: mjx.Data
+    front: Array  # f32[n_agents]: +1 on the first front, -1 after a front inversion
+    start: Array  # f32[2]: centroid of the s-bots at the start of e1
+    inversions: Array  # i32[n_agents]
+    armed: Array  # bool[n_agents]
+    t: Array  # i32[]: control steps done (e2 from t = e1_steps on)
+    alive: Array  # bool[]: no fall so far
+    e1_distance: Array  # f32[]: ||c(T_e1) - c(0)||, set at the end of e1
+    qpos_e2: Array  # f32[nq]: the initial pose of e2, drawn at reset
+
+
+def on_ground(point: Array, arena_half: float, hole_offset: float, hole_half: float) -> Array:
+    """bool[]: the floor exists below ``point`` f32[2] (inside the arena, outside every hole).
+
+    The four holes are centred at (±hole_offset, ±hole_offset), so folding the point
+    into the first quadrant (|x|, |y|) leaves one hole to test.
+    """
+    a = jnp.abs(point)
+    inside = jnp.all(a <= arena_half)
+    in_hole = jnp.all(jnp.abs(a - hole_offset) < hole_half)
+    return inside & ~in_hole
+
+
+def zone_of(point: Array, arena_half: float, zone_size: float, n_side: int) -> tuple[Array, Array]:
+    """(i32[] zone index row-major over the n_side x n_side grid, bool[] inside the arena)."""
+    ij = jnp.floor((point + arena_half) / zone_size).astype(jnp.int32)
+    inside = jnp.all(jnp.abs(point) <= arena_half)
+    ij = jnp.clip(ij, 0, n_side - 1)
+    return ij[1] * n_side + ij[0], inside
+
+
+def _quat_mul(a: Array, b: Array) -> Array:
+    """Hamilton product of quaternions (w, x, y, z)."""
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    return jnp.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+@register_task("hole_avoidance")
+@dataclasses.dataclass(frozen=True)
+class HoleAvoidance(CoordinatedMotion):
+    """Swarm-bot hole avoidance; one genome cloned on every s-bot (``team_size == 1``).
+
+    Inherits the s-bot, formation, traction and motor fields of
+    :class:`CoordinatedMotion`; ``n_steps`` is ``e1_steps + e2_steps`` (not settable).
+    """
+
+    n_steps: int = dataclasses.field(default=350, init=False)
+    e1_steps: int = 150  # T_e1, cycles of coordinated motion on flat ground
+    e2_steps: int = 200  # T_e2, cycles in the arena with holes
+    max_wheel_speed: float = 6.85  # rad/s: 0.15 m/s (the paper's top speed) / r_w 2.19 cm
+    arena_size: float = 3.0  # m, side of the square arena
+    hole_size: float = 0.6  # m, side of each square hole (0: no holes)
+    hole_offset: float = 0.6  # m: holes centred at (±offset, ±offset)
+    zone_size: float = 0.6  # m, side of an exploration zone (3 m / 0.6 m = 5 x 5 = 25 zones)
+    ground_sensor_radius: float = 0.06  # m from the chassis centre
+    ground_sensor_angles: tuple[float, ...] = (45.0, 135.0, 225.0, 315.0)  # degrees, chassis frame
+    ground_noise: float = 0.05  # uniform, fraction of full scale
+    fall_rule: str = "sbot"
+
+    def __post_init__(self):
+        if self.e1_steps < 1 or self.e2_steps < 1:
+            raise ValueError(f"e1_steps and e2_steps must be >= 1, got {self.e1_steps} and {self.e2_steps}")
+        object.__setattr__(self, "n_steps", self.e1_steps + self.e2_steps)
+        object.__setattr__(self, "ground_sensor_angles", tuple(float(a) for a in self.ground_sensor_angles))
+        if not self.ground_sensor_angles:
+            raise ValueError("ground_sensor_angles must name at least one sensor")
+        if self.ground_sensor_radius < 0 or self.ground_noise < 0:
+            raise ValueError("ground_sensor_radius and ground_noise must be >= 0")
+        if self.fall_rule not in FALL_RULES:
+            raise ValueError(f"fall_rule must be one of {FALL_RULES}, got {self.fall_rule!r}")
+        if self.arena_size <= 0 or self.zone_size <= 0:
+            raise ValueError("arena_size and zone_size must be > 0")
+        ratio = self.arena_size / self.zone_size
+        if abs(ratio - round(ratio)) > 1e-6:
+            raise ValueError(f"arena_size {self.arena_size} must be a whole multiple of zone_size {self.zone_size}")
+        half = self.hole_size / 2
+        if self.hole_size < 0 or (half > 0 and not half <= self.hole_offset <= self.arena_size / 2 - half):
+            raise ValueError(
+                f"holes of size {self.hole_size} at ±{self.hole_offset} must lie inside the arena "
+                f"(side {self.arena_size}) without overlapping each other"
+            )
+        super().__post_init__()
+        # The e2 start (arena centre, any chain orientation) must be on the floor.
+        reach = max(math.hypot(x, y) for x, y in self.swarm.formation.positions)
+        clear = min(self.arena_size / 2, math.sqrt(2) * (self.hole_offset - half) if half > 0 else math.inf)
+        if reach >= clear:
+            raise ValueError(f"the swarm-bot (radius {reach:.3f} m) does not fit between the holes at the arena centre")
+
+    # -- structure ------------------------------------------------------------------
+    @property
+    def obs_dim(self) -> int:
+        return len(self.ground_sensor_angles) + 4
+
+    @property
+    def n_zones(self) -> int:
+        return int(round(self.arena_size / self.zone_size)) ** 2
+
+    @property
+    def max_distance(self) -> float:
+        """D_M(T_e1) = w_M r_w T_e1 control_dt, in metres."""
+        return self.max_wheel_speed * self.geometry.wheel_radius * self.e1_steps * self.control_dt
+
+    def _on_ground(self, point: Array) -> Array:
+        return on_ground(point, self.arena_size / 2, self.hole_offset, self.hole_size / 2)
+
+    # -- sensors and falls (geometry only) ---------------------------------------------
+    def sbot_frames(self, data: mjx.Data) -> tuple[Array, Array]:
+        """(f32[n, 2] chassis centres, f32[n] chassis headings) in the world (floor plane).
+
+        The chassis origin is the wheel axle's midpoint, on the vertical of the turret.
+        ``mjx.step`` leaves the body poses of the start of its last physics step (10 ms old).
+        """
+        chassis = jnp.asarray(self.swarm.chassis_body)
+        xy = data.xpos[chassis, :2]
+        heading = jnp.arctan2(data.xmat[chassis, 1, 0], data.xmat[chassis, 0, 0])
+        return xy, heading
+
+    def ground_sensor_points(self, data: mjx.Data, front: Array) -> Array:
+        """f32[n, n_sensors, 2]: where on the floor each ground sensor looks (world frame)."""
+        xy, heading = self.sbot_frames(data)
+        heading = heading + jnp.where(front < 0, math.pi, 0.0)  # second front: frame turned by 180°
+        angles = heading[:, None] + jnp.radians(jnp.asarray(self.ground_sensor_angles))[None, :]
+        offsets = self.ground_sensor_radius * jnp.stack([jnp.cos(angles), jnp.sin(angles)], axis=-1)
+        return xy[:, None, :] + offsets
+
+    def ground_readings(self, key: Array, world: HoleWorld) -> Array:
+        """f32[n, n_sensors] in [0, 1]: 1 over the floor, 0 over a hole (e2 only), plus noise."""
+        points = self.ground_sensor_points(world.data, world.front)
+        ground = jax.vmap(jax.vmap(self._on_ground))(points)
+        ground = jnp.where(world.t >= self.e1_steps, ground, True)  # e1: flat ground everywhere
+        noise = jax.random.uniform(key, ground.shape, minval=-self.ground_noise, maxval=self.ground_noise)
+        return jnp.clip(ground.astype(jnp.float32) + noise, 0.0, 1.0)
+
+    def fallen(self, data: mjx.Data) -> Array:
+        """bool[]: the swarm-bot has lost its floor (see ``fall_rule``)."""
+        if self.fall_rule == "centroid":
+            return ~self._on_ground(self._centre(data.qpos))
+        xy, _ = self.sbot_frames(data)
+        return ~jnp.all(jax.vmap(self._on_ground)(xy))
+
+    # -- the world ----------------------------------------------------------------
+    def e2_pose(self, key: Array) -> Array:
+        """f32[nq]: the rest pose turned by a random angle about the arena centre, every
+        chassis with the same random world heading."""
+        sw = self.swarm
+        k_chain, k_heading = jax.random.split(key)
+        chain = jax.random.uniform(k_chain, (), minval=-math.pi, maxval=math.pi)
+        heading = jax.random.uniform(k_heading, (), minval=-math.pi, maxval=math.pi)
+        qpos = jnp.asarray(sw.qpos_rest, jnp.float32)
+        c, s = jnp.cos(chain), jnp.sin(chain)
+        turn = jnp.stack([jnp.cos(chain / 2), 0.0, 0.0, jnp.sin(chain / 2)])
+        for adr in sw.root_qpos.tolist():  # the free joints (one for a rigid swarm-bot)
+            x, y = qpos[adr], qpos[adr + 1]
+            qpos = qpos.at[adr : adr + 2].set(jnp.stack([c * x - s * y, s * x + c * y]))
+            qpos = qpos.at[adr + 3 : adr + 7].set(_quat_mul(turn, qpos[adr + 3 : adr + 7]))
+        # chassis heading = turret heading - hinge angle (hinge axis -z)
+        return qpos.at[jnp.asarray(sw.turret_qpos)].set(chain - heading)
+
+    def pose_data(self, qpos: Array) -> mjx.Data:
+        """A fresh ``mjx.Data`` at ``qpos`` at rest, with its body poses computed."""
+        return mjx.kinematics(self.mjx_model, mjx.make_data(self.mjx_model).replace(qpos=qpos))
+
+    def reset(self, key: Array) -> HoleWorld:
+        k_e1, k_e2 = jax.random.split(key)
+        w = super().reset(k_e1)  # e1: the coordinated-motion start (random chassis, chain along x)
+        return HoleWorld(
+            data=w.data,
+            front=w.front,
+            start=w.start,
+            inversions=w.inversions,
+            armed=w.armed,
+            t=jnp.zeros((), jnp.int32),
+            alive=jnp.ones((), bool),
+            e1_distance=jnp.zeros(()),
+            qpos_e2=self.e2_pose(k_e2),
+        )
+
+    def observe(self, key: Array, world: HoleWorld) -> Array:
+        k_ground, k_traction = jax.random.split(key)
+        traction = sensors.swarm_traction(world.data, self.swarm)
+        keys = jax.random.split(k_traction, self.n_agents)
+        encode = functools.partial(sensors.encode_traction, max_force=self.traction_max, noise=self.traction_noise)
+        traction = jax.vmap(encode)(keys, traction, front=world.front)
+        return jnp.concatenate([self.ground_readings(k_ground, world), traction], axis=1)
+
+    def step(self, key: Array, world: HoleWorld, actions: Array) -> HoleWorld:
+        del key  # deterministic physics; the sensor noise is drawn in observe
+        ctrl = self.motor_commands(actions, world.front).reshape(-1)
+        data = stepping.substeps(self.mjx_model, world.data.replace(ctrl=ctrl), self.n_substeps, self.solver_options)
+        front, inversions, armed = world.front, world.inversions, world.armed
+        if self.rotation_limit:
+            angle = data.qpos[jnp.asarray(self.swarm.turret_qpos)]
+            front, inversions, armed = self.front_inversion(front, inversions, armed, angle)
+        return self.advance(world, data, front, inversions, armed)
+
+    def advance(self, world: HoleWorld, data: mjx.Data, front: Array, inversions: Array, armed: Array) -> HoleWorld:
+        """The bookkeeping after the physics of one control step: falls, freezing, the e1 -> e2 switch."""
+        t = world.t + 1
+        fell = (world.t >= self.e1_steps) & self.fallen(data)
+        # After a fall the world stays as it fell (masked steps of a fixed-length scan).
+        keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(world.alive, a, b), new, old)  # noqa: E731
+        data, front, inversions, armed = keep((data, front, inversions, armed),
+                                              (world.data, world.front, world.inversions, world.armed))
+        # End of e1: record its distance, start e2 from a fresh world.
+        switch = t == self.e1_steps
+        e1_distance = jnp.where(switch, jnp.linalg.norm(self._centre(data.qpos) - world.start), world.e1_distance)
+        fresh = self.pose_data(world.qpos_e2)
+        data = jax.tree.map(lambda a, b: jnp.where(switch, a, b), fresh, data)
+        front = jnp.where(switch, 1.0, front)
+        armed = armed | switch
+        return HoleWorld(
+            data=data,
+            front=front,
+            start=world.start,
+            inversions=inversions,
+            armed=armed,
+            t=t,
+            alive=world.alive & ~fell,
+            e1_distance=e1_distance,
+            qpos_e2=world.qpos_e2,
+        )
+
+    # -- fitness ------------------------------------------------------------------
+    def init_score(self, world: HoleWorld):
+        return {"visited": jnp.zeros(self.n_zones, bool)}
+
+    def score(self, score, world: HoleWorld, new_world: HoleWorld, actions):
+        n_side = int(round(self.arena_size / self.zone_size))
+        zone, inside = zone_of(self._centre(new_world.data.qpos), self.arena_size / 2, self.zone_size, n_side)
+        counts = (new_world.t >= self.e1_steps) & new_world.alive & inside
+        return {"visited": score["visited"].at[zone].set(score["visited"][zone] | counts)}
+
+    def finalize(self, score, world: HoleWorld):
+        f_e1 = jnp.minimum(world.e1_distance / self.max_distance, 1.0)
+        survival = world.alive.astype(jnp.float32)
+        exploration = jnp.sum(score["visited"]).astype(jnp.float32) / self.n_zones
+        f_e2 = survival * exploration
+        fitness = (f_e1 + f_e2) / 2
+        components = {
+            "distance": world.e1_distance[None],
+            "f_e1": f_e1[None],
+            "survival": survival[None],
+            "exploration": exploration[None],
+            "f_e2": f_e2[None],
+        }
+        return fitness[None], components
+
+
+@functools.lru_cache(maxsize=16)
+def _post_evaluator(task: HoleAvoidance, n_epochs: int, batch_size: int | None):
+    def run(key: Array, theta: Array):
+        keys = jax.random.split(key, n_epochs)
+        ev = jax.lax.map(lambda k: task.evaluate(k, theta[None]), keys, batch_size=batch_size)
+        return ev.fitness[:, 0], {name: v[:, 0] for name, v in ev.components.items()}
+
+    return jax.jit(run)
+
+
+def post_evaluate(task: HoleAvoidance, theta, key: Array, n_epochs: int = 100, batch_size: int | None = None):
+    """One genome over ``n_epochs`` epochs (Table 1: 100), one compiled call.
+
+    ``theta``: f32[dim], the decoded weights (``strategy.decode`` of a genotype, or
+    ``Trainer.best``). Epochs run ``batch_size`` at a time in parallel (``vmap``;
+    default all of them). Returns ``(fitness f32[n_epochs], {component: f32[n_epochs]})``.
+    """
+    if n_epochs < 1:
+        raise ValueError(f"n_epochs must be >= 1, got {n_epochs}")
+    theta = jnp.asarray(theta, jnp.float32).reshape(-1)
+    if theta.shape[0] != task.dim:
+        raise ValueError(f"theta has {theta.shape[0]} weights, the task's policy needs {task.dim}")
+    return _post_evaluator(task, n_epochs, n_epochs if batch_size is None else batch_size)(key, theta)

@@ -1,0 +1,184 @@
+"""The ant-aggregation task (seed 004): Table 2 inputs, eqs. 2-6, fall masking, one compiled generation."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from mujoco import mjx
+
+from evojax_swarm.experiment import apply_overrides, build, load_scenario
+from evojax_swarm.physics.mjx import ants
+from evojax_swarm.tasks import TASKS, make_task
+from evojax_swarm.rollout import rollout
+from evojax_swarm.tasks.ant_aggregation import AntAggregation, AntWorld
+
+# Short episodes, one physics step per control step: every MJX compile here is small.
+FAST = dict(n_steps=4, n_substeps=1, control_dt=0.0165 / 4)
+
+
+def test_registered_with_the_paper_structure():
+    task = make_task("ant_aggregation")
+    assert isinstance(task, AntAggregation) and "ant_aggregation" in TASKS
+    assert (task.obs_dim, task.act_dim, task.team_size, task.n_agents) == (28, 8, 1, 5)
+    assert task.dim == 50 * 29 + 8 * 51  # 28 -> 50 tanh -> 8 linear, with biases
+    assert task.policy.hidden_activation == "tanh" and task.policy.output_activation == "linear"
+    assert math.isclose(task.physics_dt, 0.0165 / 4) and task.n_steps == 1000
+    sw = task.swarm
+    m = sw.model
+    assert (m.nq, m.nv, m.nu) == (5 * 15, 5 * 14, 40)
+    np.testing.assert_array_equal(sw.actuator, np.arange(40).reshape(5, 8))
+    np.testing.assert_allclose(np.degrees(sw.hinge_range[:2]), [[-30, 30], [30, 70]], atol=1e-9)
+    assert m.npair == 10 * 25  # torso + 4 shins against torso + 4 shins of every other ant
+    # the cross: centre + 4 at 2 m
+    np.testing.assert_allclose(sw.start_xy, [[0, 0], [2, 0], [0, 2], [-2, 0], [0, -2]])
+    with pytest.raises(ValueError, match="fitness_variant"):
+        AntAggregation(fitness_variant="nope")
+    with pytest.raises(ValueError, match="interlock"):
+        AntAggregation(spacing=1.0)
+
+
+def _hand_pose():
+    """C MuJoCo data for a hand-set pose of the five ants (kinematics only)."""
+    sw = ants.build()
+    m = sw.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = sw.qpos_init
+    r0 = sw.root_qpos[0]
+    # ant 0: torso at (0.3, -0.2, 0.55), yaw 90 deg; hips 15 deg, ankles 60 deg (down)
+    d.qpos[r0 : r0 + 3] = [0.3, -0.2, 0.55]
+    d.qpos[r0 + 3 : r0 + 7] = [math.cos(math.pi / 4), 0, 0, math.sin(math.pi / 4)]
+    d.qpos[sw.hinge_qpos[0]] = np.radians([15, 60, 15, -60, 15, -60, 15, 60])
+    d.qvel[sw.root_dof[0] : sw.root_dof[0] + 3] = [1.0, 0.0, 0.5]
+    d.qvel[sw.hinge_dof[0]] = np.arange(1, 9)
+    # ant 1: raised to 0.8 m, rolled by 0.2 rad (feet in the air), at the hip limits
+    r1 = sw.root_qpos[1]
+    d.qpos[r1 + 2] = 0.8
+    d.qpos[r1 + 3 : r1 + 7] = [math.cos(0.1), math.sin(0.1), 0, 0]
+    d.qpos[sw.hinge_qpos[1][0::2]] = math.radians(30)
+    mujoco.mj_kinematics(m, d)
+    return sw, d
+
+
+def test_observation_on_a_hand_set_pose():
+    task = AntAggregation(**FAST)
+    sw, d = _hand_pose()
+    data = mjx.put_data(sw.model, d)
+    world = AntWorld(data=data, z_init=jnp.full(5, 0.5), xy=task.ant_xy(data), alive=jnp.array(True))
+    obs = np.asarray(jax.jit(task.sensors)(world))
+    assert obs.shape == (5, 28)
+    o = obs[0]
+    # the pose is symmetric under quarter turns: the mean of the centres of mass is the torso
+    np.testing.assert_allclose(np.asarray(world.xy[0]), [0.3, -0.2], atol=1e-5)
+    assert o[0] == pytest.approx(0.05, abs=1e-5)  # z - z_init
+    angle = math.atan2(0.2, 1000 - 0.3) - math.pi / 2  # bearing of (1000, 0) minus yaw
+    assert o[1] == pytest.approx(math.sin(angle), abs=1e-5)  # ~ -1
+    assert o[2] == pytest.approx(math.cos(angle), abs=1e-5)  # ~ 0
+    # world velocity (1, 0, 0.5) seen from a heading of +90 deg: (0, -1, 0.5), times 0.3
+    np.testing.assert_allclose(o[3:6], [0.0, -0.3, 0.15], atol=1e-5)
+    np.testing.assert_allclose(o[6:8], [0.0, 0.0], atol=1e-5)  # roll, pitch
+    # hips 15 of [-30, 30] -> 0.5; ankles 60 of [30, 70] -> 0.5, -60 of [-70, -30] -> -0.5
+    np.testing.assert_allclose(o[8:24:2], [0.5, 0.5, 0.5, -0.5, 0.5, -0.5, 0.5, 0.5], atol=1e-5)
+    np.testing.assert_allclose(o[9:24:2], 0.1 * np.arange(1, 9), atol=1e-5)
+    # torso at 0.55: foot centres 0.55 - 0.566 sin 60 = 0.060 < r = 0.08: all four touch
+    np.testing.assert_array_equal(o[24:28], [1, 1, 1, 1])
+    o1 = obs[1]
+    assert o1[0] == pytest.approx(0.3, abs=1e-5)
+    assert o1[6] == pytest.approx(0.2, abs=1e-5) and o1[7] == pytest.approx(0.0, abs=1e-5)
+    np.testing.assert_allclose(o1[8:24:4], [1.0] * 4, atol=1e-5)  # hips at their upper limit
+    np.testing.assert_array_equal(o1[24:28], [0, 0, 0, 0])
+    # ants 2-4 in the start pose: joints at mid range, feet 5 cm above the floor
+    np.testing.assert_allclose(obs[2:, 8:24:2], 0.0, atol=1e-5)
+    np.testing.assert_array_equal(obs[2:, 24:], 0.0)
+    # the noise stays within U(-0.1, 0.1)
+    noisy = np.asarray(task.observe(jax.random.key(0), world))
+    assert np.all(np.abs(noisy - obs) <= 0.1 + 1e-6) and np.any(noisy != obs)
+
+
+def test_fitness_components_on_a_scripted_step():
+    task = AntAggregation(n_agents=3, spacing=2.0, **FAST)
+    dt = task.control_dt
+    xy = jnp.array([[0.0, 0.0], [1.5, 0.0], [0.0, 2.0]])
+    new_xy = xy + jnp.array([[0.03, 0.04], [0.0, 0.0], [0.0, 0.0]])  # ant 0 moves 5 cm
+    motors = jnp.zeros((3, 8)).at[0].set(1.0).at[1, 0].set(0.5)
+    joints = jnp.zeros((3, 8)).at[0, :3].set(1.0).at[1, 0].set(-0.995).at[2, 0].set(0.98)
+    r = {k: np.asarray(v) for k, v in task.step_rewards(xy, new_xy, motors, joints).items()}
+    np.testing.assert_allclose(r["P"], [0.05 / dt, 0, 0], rtol=1e-5)
+    np.testing.assert_allclose(r["S"], [-0.01, -0.01 * 0.25 / 8, 0.0], rtol=1e-5)
+    np.testing.assert_allclose(r["J"], [-0.3, -0.1, 0.0], rtol=1e-6)
+    # distances after the step: d01 = |(1.47, -0.04)|, d02 = |(0.03, 1.96)|, d12 = 2.5
+    d01, d02, d12 = math.hypot(1.47, -0.04), math.hypot(0.03, 1.96), 2.5
+    dev = [(abs(1.5 - d01) + abs(1.5 - d02)) / 2, (abs(1.5 - d01) + abs(1.5 - d12)) / 2,
+           (abs(1.5 - d02) + abs(1.5 - d12)) / 2]
+    np.testing.assert_allclose(r["D"], np.exp(-100 * np.array(dev)), rtol=1e-4, atol=1e-30)
+    np.testing.assert_allclose(r["D_wide"], np.exp(-np.array(dev) / 0.5), rtol=1e-5)
+    f_paper = task.step_fitness({k: jnp.asarray(v) for k, v in r.items()})
+    np.testing.assert_allclose(f_paper, r["P"] + r["D"] + r["S"] + r["J"], rtol=1e-6)
+    cohesion = AntAggregation(n_agents=3, fitness_variant="cohesion", **FAST)
+    f_var = cohesion.step_fitness({k: jnp.asarray(v) for k, v in r.items()})
+    np.testing.assert_allclose(f_var, r["P"] * r["D_wide"] + r["S"] + r["J"], rtol=1e-6)
+    # eq. 5 on the 2 m start cross is numerically zero; the centre of a 1.5 m cross gets 1
+    cross = jnp.asarray(ants.cross_formation(2.0))
+    big = AntAggregation(**FAST)
+    assert float(jnp.max(big.step_rewards(cross, cross, jnp.zeros((5, 8)), jnp.zeros((5, 8)))["D"])) < 1e-20
+    small = jnp.asarray(ants.cross_formation(1.5))
+    assert float(big.step_rewards(small, small, jnp.zeros((5, 8)), jnp.zeros((5, 8)))["D"][0]) == pytest.approx(1.0)
+
+
+def test_a_fall_masks_the_rest_of_the_episode():
+    """Scripted worlds through score: the step in which an ant falls counts, later ones do not."""
+    task = AntAggregation(n_agents=2, **FAST)
+    sw = task.swarm
+    d = mjx.make_data(task.mjx_model)
+    alive = [True, True, False, False, False]  # the ant falls during the second step
+    xs = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5]
+    worlds = []
+    for x, a in zip(xs, [True] + alive):
+        xy = jnp.array([[x, 0.0], [x, 2.0]])
+        worlds.append(AntWorld(data=d, z_init=jnp.zeros(2), xy=xy, alive=jnp.array(a)))
+    score = task.init_score(worlds[0])
+    motors = jnp.zeros((2, 8))
+    for w, nw in zip(worlds[:-1], worlds[1:]):
+        score = task.score(score, w, nw, motors)
+    fit, comp = task.finalize(score, worlds[-1])
+    assert float(comp["steps"][0]) == 3  # steps 0, 1 and the falling step 2
+    assert float(comp["fallen"][0]) == 1
+    np.testing.assert_allclose(float(comp["P"][0]), 3 * 0.1 / task.control_dt, rtol=1e-5)
+    j_per_step = -0.1 * np.sum(np.abs(np.asarray(task.joint_positions(d))[0]) > 0.99)
+    np.testing.assert_allclose(float(fit[0]), float(comp["P"][0] + comp["D"][0] + comp["S"][0] + 3 * j_per_step),
+                               rtol=1e-5)
+    del sw
+
+
+def test_one_generation_compiles_once_and_a_fall_freezes_the_world():
+    raw = apply_overrides(load_scenario("ant_aggregation"), [
+        "strategy.n_pairs=2", "task.n_steps=4", "task.n_substeps=1", "task.control_dt=0.004125", "chunk=1",
+    ])
+    exp = build(raw)
+    trainer = exp.trainer
+    state = trainer.init(jax.random.key(0))
+    state, h1 = trainer.run(state, 1)
+    state, h2 = trainer.run(state, 1)
+    assert trainer.compiled_chunks == 1
+    assert int(state.generation) == 2 and int(state.episodes) == 2 * 4
+    for h in (h1, h2):
+        assert np.all(np.isfinite(h["fitness_best"])) and np.all(h["n_nonfinite"] == 0)
+        for name in ("F", "P", "D", "S", "J", "D_wide", "steps", "fallen"):
+            assert np.all(np.isfinite(h[f"mean/{name}"])), name
+        assert np.all(h["mean/steps"] == 4) and np.all(h["mean/fallen"] == 0)  # nobody falls in 4 steps
+    # a fall height above the start pose: every episode ends in its first step, and
+    # the world stays frozen from then on
+    task = exp.task
+    theta = trainer.best(state)[0]
+    fallen = AntAggregation(**{**{f: getattr(task, f) for f in ("n_steps", "n_substeps", "control_dt")},
+                               "fall_height": 10.0})
+    run = jax.jit(lambda key: rollout(fallen, key, jnp.asarray(theta)[None], record_every=1))
+    fit, comp, traj = run(jax.random.key(3))
+    assert float(comp["steps"][0]) == 1 and float(comp["fallen"][0]) == 1
+    assert np.all(np.isfinite(np.asarray(fit)))
+    assert not np.any(np.asarray(traj.alive))
+    xy = np.asarray(traj.xy)  # [n_steps, n, 2]: unchanged after the first step
+    np.testing.assert_array_equal(xy[1:], np.broadcast_to(xy[0], xy[1:].shape))
+    np.testing.assert_array_equal(np.asarray(traj.data.qpos[1:]), np.broadcast_to(traj.data.qpos[0], traj.data.qpos[1:].shape))

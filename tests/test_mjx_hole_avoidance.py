@@ -1,0 +1,235 @@
+"""The hole-avoidance task (Trianni, Nolfi & Dorigo 2006): sensors, falls, zones, one generation.
+
+Geometry is checked on hand-set poses (``mjx.kinematics`` only, cheap to compile);
+the physics is compiled once, through the Trainer, with one physics step per
+control step and a few control steps (compile time does not depend on either).
+"""
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from evojax_swarm.experiment import apply_overrides, build, load_scenario
+from evojax_swarm.tasks import TASKS, make_task
+from evojax_swarm.tasks.hole_avoidance import HoleAvoidance, post_evaluate, zone_of
+
+SPACING = 2 * 0.058 + 0.02  # turret centres of linked s-bots (formations.line)
+
+
+@pytest.fixture(scope="module")
+def task():
+    return HoleAvoidance(ground_noise=0.0, traction_noise=0.0)
+
+
+@pytest.fixture(scope="module")
+def pose_data(task):
+    return jax.jit(task.pose_data)
+
+
+def line_qpos(task, x, y, chain_yaw=0.0, headings=None):
+    """qpos of the rigid line with its centre at (x, y), chain along ``chain_yaw``, chassis headings (world)."""
+    sw = task.swarm
+    qpos = np.asarray(sw.qpos_rest, np.float32).copy()
+    adr = int(sw.root_qpos[0])
+    qpos[adr : adr + 2] = (x, y)
+    qpos[adr + 3 : adr + 7] = (math.cos(chain_yaw / 2), 0.0, 0.0, math.sin(chain_yaw / 2))
+    headings = np.full(task.n_agents, chain_yaw) if headings is None else np.asarray(headings)
+    qpos[sw.turret_qpos] = chain_yaw - headings  # chassis heading = turret heading - hinge angle
+    return jnp.asarray(qpos)
+
+
+def e2_world(task, data, t=None):
+    world = task.reset(jax.random.key(0))
+    return dataclasses.replace(world, data=data, t=jnp.int32(task.e1_steps if t is None else t))
+
+
+def test_registered_with_the_paper_structure(task):
+    assert isinstance(make_task("hole_avoidance"), HoleAvoidance) and "hole_avoidance" in TASKS
+    assert (task.obs_dim, task.act_dim, task.dim, task.team_size) == (8, 2, 18, 1)  # 18 connections
+    assert (task.e1_steps, task.e2_steps, task.n_steps, task.n_substeps) == (150, 200, 350, 10)
+    assert task.n_zones == 25 and task.policy.activation == "sigmoid"
+    assert math.isclose(task.max_wheel_speed * task.geometry.wheel_radius, 0.15, rel_tol=2e-3)  # 0.15 m/s
+    assert math.isclose(task.max_distance, task.max_wheel_speed * task.geometry.wheel_radius * 15.0, rel_tol=1e-9)
+    assert HoleAvoidance(e1_steps=2, e2_steps=3).n_steps == 5
+    for bad, match in [
+        ({"e2_steps": 0}, "e1_steps and e2_steps"),
+        ({"hole_offset": 0.2}, "without overlapping"),
+        ({"hole_offset": 1.3}, "inside the arena"),
+        ({"zone_size": 0.7}, "whole multiple"),
+        ({"fall_rule": "wheel"}, "fall_rule"),
+        ({"ground_sensor_angles": ()}, "at least one sensor"),
+        ({"hole_offset": 0.4}, "does not fit"),
+        ({"heterogeneous": True}, "clones one genome"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            HoleAvoidance(**bad)
+
+
+def test_scenario_is_the_papers_ga():
+    exp = build(load_scenario("hole_avoidance"))
+    s = exp.strategy
+    assert (s.pop_size, s.n_parents, s.encoding, s.bits, s.lo, s.hi) == (100, 20, "binary", 8, -10.0, 10.0)
+    assert (s.crossover, s.bit_mutation, s.elitism, s.genome_dim) == ("none", "flip", 0, 144)  # L = 144
+    assert math.isclose(float(exp.trainer.params.mutation_rate), 2 / 144, rel_tol=1e-6)
+    assert exp.trainer.n_trials == 5 and exp.trainer.aggregate == "mean" and exp.config["generations"] == 100
+    t = exp.task
+    assert (t.n_agents, t.formation, t.links, t.e1_steps, t.e2_steps) == (4, "line", "rigid", 150, 200)
+    assert (t.arena_size, t.hole_size, t.hole_offset, t.zone_size) == (3.0, 0.6, 0.6, 0.6)
+
+
+def test_ground_sensors_see_holes_in_the_right_sensor(task, pose_data):
+    # S-bot 3 (the +x end of the chain) at (0.28, 0.28), 2 cm from the corner of the
+    # hole [0.3, 0.9]^2: only its front-left sensor (45°, 6 cm out) is over the hole.
+    x3 = 0.28
+    data = pose_data(line_qpos(task, x3 - 1.5 * SPACING, 0.28))
+    world = e2_world(task, data)
+    ground = np.asarray(task.observe(jax.random.key(1), world))[:, :4]
+    expected = np.ones((4, 4))
+    expected[3, 0] = 0.0
+    np.testing.assert_array_equal(ground, expected)
+    # The sensors turn with the chassis: heading +90° brings the front-right one (315°) over it.
+    data = pose_data(line_qpos(task, x3 - 1.5 * SPACING, 0.28, headings=[0, 0, 0, math.pi / 2]))
+    ground = np.asarray(task.observe(jax.random.key(1), e2_world(task, data)))[:, :4]
+    expected = np.ones((4, 4))
+    expected[3, 3] = 0.0
+    np.testing.assert_array_equal(ground, expected)
+    # In e1 the floor is flat everywhere.
+    ground = np.asarray(task.observe(jax.random.key(1), e2_world(task, data, t=3)))[:, :4]
+    np.testing.assert_array_equal(ground, 1.0)
+    # The open border: s-bot 3 at x = 1.47, its two front sensors look beyond x = 1.5.
+    data = pose_data(line_qpos(task, 1.47 - 1.5 * SPACING, 0.0))
+    ground = np.asarray(task.observe(jax.random.key(1), e2_world(task, data)))[:, :4]
+    expected = np.ones((4, 4))
+    expected[3, [0, 3]] = 0.0
+    np.testing.assert_array_equal(ground, expected)
+    # Noise stays within its band and within [0, 1].
+    noisy = HoleAvoidance(ground_noise=0.05)
+    g = np.asarray(noisy.observe(jax.random.key(2), e2_world(noisy, data)))[:, :4]
+    assert np.all((g >= 0) & (g <= 1)) and np.all(np.abs(g - expected) <= 0.05 + 1e-6) and np.any(g != expected)
+
+
+def test_fall_detection_and_freezing(task, pose_data):
+    centroid = HoleAvoidance(fall_rule="centroid")
+    safe = pose_data(line_qpos(task, 0.28 - 1.5 * SPACING, 0.28))  # a sensor over the hole, no s-bot
+    end_over = pose_data(line_qpos(task, 0.31 - 1.5 * SPACING, 0.31))  # s-bot 3's centre over the hole
+    centre_over = pose_data(line_qpos(task, 0.6, 0.6, chain_yaw=0.7))
+    off_arena = pose_data(line_qpos(task, 1.4, 0.0, chain_yaw=0.1))  # s-bot 3 beyond x = 1.5
+    fallen = jax.jit(task.fallen)
+    assert [bool(fallen(d)) for d in (safe, end_over, centre_over, off_arena)] == [False, True, True, True]
+    assert [bool(centroid.fallen(d)) for d in (safe, end_over, centre_over)] == [False, False, True]
+
+    advance = jax.jit(lambda w, d: task.advance(w, d, w.front, w.inversions, w.armed))
+    world = e2_world(task, safe)
+    world = advance(world, safe)
+    assert bool(world.alive)
+    world = advance(world, end_over)
+    assert not bool(world.alive) and int(world.t) == task.e1_steps + 2
+    frozen = advance(world, safe)  # after the fall the world keeps the pose it fell in
+    assert not bool(frozen.alive) and int(frozen.t) == task.e1_steps + 3
+    np.testing.assert_array_equal(np.asarray(frozen.data.qpos), np.asarray(end_over.qpos))
+    # In e1 there are no holes.
+    assert bool(advance(e2_world(task, safe, t=0), end_over).alive)
+
+
+def test_switch_from_e1_to_e2(task, pose_data):
+    advance = jax.jit(lambda w, d: task.advance(w, d, w.front, w.inversions, w.armed))
+    world = task.reset(jax.random.key(3))
+    world = dataclasses.replace(world, t=jnp.int32(task.e1_steps - 1), front=-jnp.ones(task.n_agents))
+    moved = pose_data(line_qpos(task, world.start[0] + 0.3, world.start[1] + 0.4))
+    new = advance(world, moved)
+    assert int(new.t) == task.e1_steps and bool(new.alive)
+    assert math.isclose(float(new.e1_distance), 0.5, abs_tol=1e-5)
+    np.testing.assert_allclose(np.asarray(new.data.qpos), np.asarray(world.qpos_e2))
+    np.testing.assert_array_equal(np.asarray(new.front), 1.0)
+    # The e2 pose: at the arena centre, every chassis with the same world heading.
+    xy, heading = task.sbot_frames(new.data)
+    np.testing.assert_allclose(np.mean(np.asarray(xy), axis=0), 0.0, atol=1e-3)
+    h = np.asarray(heading)
+    assert np.all(np.abs(np.angle(np.exp(1j * (h - h[0])))) < 1e-4)
+    span = np.asarray(xy[-1] - xy[0])
+    assert math.isclose(np.linalg.norm(span), 3 * SPACING, rel_tol=1e-3)
+
+
+def test_zone_exploration_on_a_scripted_path(task):
+    corners = [(-1.5, -1.5), (1.4999, 1.4999), (0.0, 0.0)]
+    assert [int(zone_of(jnp.array(p), 1.5, 0.6, 5)[0]) for p in corners] == [0, 24, 12]
+    world = task.reset(jax.random.key(0))
+    adr = int(task.swarm.root_qpos[0])
+
+    def at(x, y, t, alive=True):
+        qpos = world.data.qpos.at[adr : adr + 2].set(jnp.array([x, y]))
+        return dataclasses.replace(world, data=world.data.replace(qpos=qpos), t=jnp.int32(t), alive=jnp.asarray(alive))
+
+    e1 = task.e1_steps
+    path = [
+        at(-1.0, -1.0, e1 - 1),  # still e1: not counted
+        at(0.0, 0.0, e1),  # zone 12 (start)
+        at(0.35, 0.0, e1 + 1),  # 13
+        at(0.7, 0.0, e1 + 2),  # 13 again
+        at(0.95, 0.0, e1 + 3),  # 14
+        at(1.6, 0.0, e1 + 4),  # outside the arena: no zone
+        at(0.0, -0.5, e1 + 5),  # 7
+        at(-1.0, 1.0, e1 + 6, alive=False),  # after a fall: not counted
+    ]
+    score = task.init_score(world)
+    for w in path:
+        score = task.score(score, world, w, None)
+    assert sorted(np.flatnonzero(np.asarray(score["visited"])).tolist()) == [7, 12, 13, 14]
+    last = dataclasses.replace(path[-2], e1_distance=jnp.float32(1.0))
+    fitness, comps = task.finalize(score, last)
+    f_e1 = 1.0 / task.max_distance
+    assert math.isclose(float(comps["exploration"][0]), 4 / 25, rel_tol=1e-6)
+    assert float(comps["survival"][0]) == 1.0 and math.isclose(float(comps["f_e1"][0]), f_e1, rel_tol=1e-5)
+    assert math.isclose(float(fitness[0]), (f_e1 + 4 / 25) / 2, rel_tol=1e-5)
+    fitness, comps = task.finalize(score, dataclasses.replace(path[-1], e1_distance=jnp.float32(1.0)))
+    assert float(comps["f_e2"][0]) == 0.0 and math.isclose(float(fitness[0]), f_e1 / 2, rel_tol=1e-5)
+
+
+def test_post_evaluate_plumbing():
+    sphere = make_task("sphere", dim=3, noise_std=1.0)
+    theta = jnp.array([1.0, 2.0, 0.0])
+    fit, comps = post_evaluate(sphere, theta, jax.random.key(0), n_epochs=64)
+    assert fit.shape == (64,) and comps["true"].shape == (64,) and np.std(np.asarray(fit)) > 0.5
+    np.testing.assert_allclose(np.asarray(comps["true"]), -5.0)
+    fit2, _ = post_evaluate(sphere, theta, jax.random.key(0), n_epochs=64, batch_size=16)
+    np.testing.assert_allclose(np.asarray(fit2), np.asarray(fit), rtol=1e-6)
+    with pytest.raises(ValueError, match="weights"):
+        post_evaluate(sphere, jnp.zeros(4), jax.random.key(0), n_epochs=2)
+
+
+SHORT = ["task.e1_steps=2", "task.e2_steps=3", "task.control_dt=0.01", "chunk=1"]
+
+
+def test_one_generation_compiles_once():
+    raw = apply_overrides(
+        load_scenario("hole_avoidance"),
+        ["strategy.pop_size=6", "strategy.n_parents=2", "trainer.n_trials=2"] + SHORT,
+    )
+    exp = build(raw)
+    trainer = exp.trainer
+    state = trainer.init(jax.random.key(0))
+    state, h1 = trainer.run(state, 1)
+    state, h2 = trainer.run(state, 2)
+    assert trainer.compiled_chunks == 1 and trainer.trace_count == 1
+    assert int(state.generation) == 3 and int(state.episodes) == 3 * 6 * 2
+    for h in (h1, h2):
+        assert np.all(np.isfinite(h["fitness_best"])) and np.all(h["n_nonfinite"] == 0)
+        assert np.all(h["fitness_worst"] >= 0) and np.all(h["fitness_best"] <= 1)
+        # 3 cycles of 10 ms cannot reach a hole; the start zone is visited
+        np.testing.assert_allclose(h["mean/survival"], 1.0)
+        np.testing.assert_allclose(h["mean/exploration"], 1 / 25, rtol=1e-6)
+        assert np.all(h["mean/distance"] >= 0) and np.all(h["mean/f_e1"] <= 1)
+
+
+@pytest.mark.slow
+def test_post_evaluate_on_the_task():
+    exp = build(apply_overrides(load_scenario("hole_avoidance"), SHORT))
+    theta = jnp.zeros(exp.task.dim).at[-2:].set(5.0)  # both motors near full forward
+    fit, comps = post_evaluate(exp.task, theta, jax.random.key(0), n_epochs=8)
+    fit = np.asarray(fit)
+    assert fit.shape == (8,) and np.all((fit >= 0) & (fit <= 1))
+    np.testing.assert_allclose(fit, (np.asarray(comps["f_e1"]) + np.asarray(comps["f_e2"])) / 2, rtol=1e-5)

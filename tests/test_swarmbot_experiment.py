@@ -1,0 +1,54 @@
+"""The measures of the swarm-bot reproduction (experiments/swarmbot.py) on scripted data."""
+
+import math
+
+import numpy as np
+
+from evojax_swarm.experiments import swarmbot
+
+
+def test_converged_time_is_the_last_entry_into_the_band():
+    dt = 0.1
+    t = np.arange(100)
+    heading = np.zeros((100, 4))
+    heading[:, 1] = np.where(t < 30, 1.0, 0.05)  # aligned from record 30 on ...
+    heading[40, 2] = 0.5  # ... but one s-bot strays at record 40 (29 deg)
+    assert math.isclose(swarmbot.converged_time(heading, dt), 42 * dt)  # records 41.. ok: 41 + 1 cycles
+    heading[40, 2] = 0.0
+    assert math.isclose(swarmbot.converged_time(heading, dt), 31 * dt)
+
+
+def test_converged_time_wraps_angles_and_reports_never():
+    heading = np.full((50, 3), math.pi - 0.05)
+    heading[:, 0] = -math.pi + 0.05  # 0.1 rad apart across the +-pi cut: converged throughout
+    assert math.isclose(swarmbot.converged_time(heading, 0.1), 0.1)
+    heading[-1, 1] = 0.0  # not converged at the end
+    assert math.isnan(swarmbot.converged_time(heading, 0.1))
+
+
+def _circle(n_steps, turns, drift):
+    t = np.linspace(0, 1, n_steps)
+    phase = 2 * math.pi * turns * t
+    centre = np.stack([drift * t, np.zeros_like(t)], axis=1)
+    xy = np.stack([np.stack([np.cos(phase + k * math.pi / 2), np.sin(phase + k * math.pi / 2)], -1) for k in range(4)], 1)
+    return centre[:, None, :] + 0.1 * xy, centre
+
+
+def test_rotational_equilibrium_needs_turning_in_place():
+    dt, full_speed = 0.1, 0.074  # 10 s window = 100 records
+    xy, centre = _circle(100, turns=1.0, drift=0.01)
+    assert swarmbot.rotational_equilibrium(xy, centre, dt, full_speed)
+    xy, centre = _circle(100, turns=0.25, drift=0.01)  # a quarter turn only
+    assert not swarmbot.rotational_equilibrium(xy, centre, dt, full_speed)
+    xy, centre = _circle(100, turns=1.0, drift=0.5)  # turning while travelling (> 20% of 74 cm)
+    assert not swarmbot.rotational_equilibrium(xy, centre, dt, full_speed)
+
+
+def test_paper_conditions_are_buildable_tasks():
+    import dataclasses
+
+    base = swarmbot.load().task
+    for name, fields in swarmbot.CONDITIONS.items():
+        task = dataclasses.replace(base, n_steps=250, **fields)
+        assert task.swarm.n_robots == fields["n_agents"], name
+        assert math.isclose(task.max_distance * 100, 184.5, rel_tol=2e-3)  # 25 s at full speed
