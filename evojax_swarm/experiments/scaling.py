@@ -84,9 +84,16 @@ def run(out_dir, profile: str = "default", overrides=(), progress=print) -> dict
                 "info": info, "device": common.device_label(),
             })  # fmt: skip
 
+        # Written after every size: a run cut short keeps the sizes it finished.
+        paths = _report(out_dir, profile, cfg, cfg["sizes"][: cfg["sizes"].index(n) + 1], records, curves, system, d_coef)
+    return {"paths": paths, "records": records}
+
+
+def _report(out_dir, profile, cfg, sizes, records, curves, system, d_coef) -> dict:
+    """Table, notes and figure of the sizes done so far (rewritten after every size)."""
     rows = []
     by = {(r["n_agents"], r["design"]): r for r in records}
-    for n in cfg["sizes"]:
+    for n in sizes:
         f, al = by[(n, "fronter")], by[(n, "aligner")]
 
         def fmt(r):
@@ -113,7 +120,7 @@ def run(out_dir, profile: str = "default", overrides=(), progress=print) -> dict
 
     fig, axes = common.figure(2)
     styles = ["-", "--", "-.", ":"]
-    for j, n in enumerate(cfg["sizes"]):
+    for j, n in enumerate(sizes):
         times, lit = curves[n]
         for k, d in enumerate(DESIGNS):
             axes[0].plot(times * 64 / n / 60, lit[k].mean(0), color=COLOURS[d], ls=styles[j % 4], lw=1,
@@ -132,7 +139,7 @@ def run(out_dir, profile: str = "default", overrides=(), progress=print) -> dict
         cens = [(r["n_agents"], r["simulated_s"]) for r in rs if r["censored"]]
         if cens:
             axes[1].plot(*zip(*cens), "^", color=COLOURS[d], mfc="none", label=f"{d}s: > time simulated")
-    ns = np.asarray(cfg["sizes"])
+    ns = np.asarray(sizes)
     axes[1].plot(ns, [by[(n, "fronter")]["t_half_diffusion_limited_s"] for n in ns], "k--", lw=1,
                  label="diffusion-limited (∝ N)")  # fmt: skip
     axes[1].set_xscale("log", base=2)
@@ -151,7 +158,7 @@ def run(out_dir, profile: str = "default", overrides=(), progress=print) -> dict
     )
     stem = "morphobots_scaling" + ("" if profile == "default" else f"_{profile}")
     paths = common.write_results(out_dir, stem, records, table, fig, notes)
-    return {"paths": paths, "records": records}
+    return paths
 
 
 def _trend(records, design) -> str:

@@ -215,6 +215,21 @@ class CoordinatedMotion(EpisodeTask):
         return fitness[None], components
 
 
+    # -- pictures -------------------------------------------------------------------
+    def render_best(self, out_dir, theta: Array, key: Array, n_trials: int = 3) -> list:
+        """Top-view trajectories of ``n_trials`` trials (Fig. 9) and a 3D HTML replay of the first."""
+        from pathlib import Path
+
+        from evojax_swarm.io import replay
+
+        out = Path(out_dir)
+        recordings = [replay.record_trial(self, None, theta, k) for k in jax.random.split(key, n_trials)]
+        titles = [f"trial {i + 1}" for i in range(n_trials)]
+        png = replay.plot_trajectories(recordings, out / "trajectories.png", titles=titles)
+        html = replay.recording_html(recordings[0], out / "replay.html", title=f"{type(self).__name__}: best controller")
+        return [png, html]
+
+
 @functools.lru_cache(maxsize=32)
 def _mjx_model(swarm: formations_lib.SwarmModel, options: stepping.SolverOptions, backend: str) -> mjx.Model:
     # First asked for while a trainer is tracing: build concrete arrays, never tracers

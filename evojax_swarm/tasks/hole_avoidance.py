@@ -229,6 +229,14 @@ class HoleAvoidance(CoordinatedMotion):
         """D_M(T_e1) = w_M r_w T_e1 control_dt, in metres."""
         return self.max_wheel_speed * self.geometry.wheel_radius * self.e1_steps * self.control_dt
 
+    @property
+    def holes(self) -> tuple[tuple[float, float, float, float], ...]:
+        """The holes as rectangles (x_min, y_min, x_max, y_max), m, for pictures."""
+        h, o = self.hole_size / 2, self.hole_offset
+        if h == 0:
+            return ()
+        return tuple((sx * o - h, sy * o - h, sx * o + h, sy * o + h) for sx in (-1, 1) for sy in (-1, 1))
+
     def _on_ground(self, point: Array) -> Array:
         return on_ground(point, self.arena_size / 2, self.hole_offset, self.hole_size / 2)
 

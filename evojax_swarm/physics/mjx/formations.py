@@ -181,11 +181,16 @@ def swarm_mjcf(
     )
     if links == "rigid":
         # One rigid body: the turrets (and the object) welded exactly, no constraint rows.
+        # The grippers hold the object horizontally only: it slides freely along the
+        # vertical, so it rests on the floor with its own weight. Fused rigidly, it
+        # would carry most of the swarm-bot's weight (12 of 27 N, measured) and its
+        # friction would pin the swarm-bot to the floor.
         centre = pos.mean(axis=0)
         parts = [sbot_xml(i, (pos[i, 0] - centre[0], pos[i, 1] - centre[1], 0.0), g, free=False) for i in range(n)]
         if formation.has_object:
             parts.append(f"""
     <body name="object" pos="{-centre[0]:.6g} {-centre[1]:.6g} {h - zt:.6g}">
+      <joint name="object_lift" type="slide" axis="0 0 1"/>
       {object_geom}
     </body>""")
         bodies.append(f"""
