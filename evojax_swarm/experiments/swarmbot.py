@@ -101,8 +101,12 @@ PAPER_CONVERGENCE: dict[str, tuple[float, float, float]] = {
     "star 8": (9.70, 3.28, 0.73),
 }
 
-#: §III-A: the 30 best controllers over 100 trials, range of their means (fraction of the maximum)
-PAPER_POSTEVAL = (0.81, 0.91)
+#: post-evaluation over 100 trials, range of the best controllers' means: seed 001 §III-A
+#: (30 runs, fraction of the maximum distance) and seed 002 Table 1 (10 runs, F_e)
+PAPER_POSTEVAL = {
+    "coordinated_motion": (0.81, 0.91, "30 controllers, §III-A"),
+    "hole_avoidance": (0.5835, 0.6866, "10 controllers, Table 1"),
+}
 
 
 # -- evolution ---------------------------------------------------------------------
@@ -169,10 +173,10 @@ def evolve(
         "s_per_generation_all_replications": per_gen,
         "env_steps_per_s": env_steps * n_replications / per_gen,
         "projected_100_generations_s": compile_s + 100 * per_gen,
-        "command": f"python benchmarks/swarmbot_reproduction.py evolve --replications {n_replications}",
+        "command": f"python benchmarks/swarmbot_reproduction.py evolve --scenario {scenario} --replications {n_replications}",
     }
     (out / "evolution_timing.json").write_text(json.dumps(timing, indent=1) + "\n")
-    _plot_evolution(out / "evolution.png", history, n_replications, timing["device"])
+    _plot_evolution(out / "evolution.png", history, n_replications, timing["device"], scenario)
     progress(f"evolve: {json.dumps(timing)}")
     return {"timing": timing, "best_genomes": str(out / "best_genomes.npy")}
 
@@ -187,7 +191,7 @@ def _write_history(path: Path, history: dict) -> None:
                 f.write(json.dumps(rec) + "\n")
 
 
-def _plot_evolution(path: Path, history: dict, n_rep: int, device: str) -> None:
+def _plot_evolution(path: Path, history: dict, n_rep: int, device: str, scenario: str = "coordinated_motion") -> None:
     fig, axes = common.figure(1, 6.0, 4.2)
     ax = axes[0]
     gens = history["generation"][0]
@@ -199,7 +203,7 @@ def _plot_evolution(path: Path, history: dict, n_rep: int, device: str) -> None:
     ax.set_xlabel("generation")
     ax.set_ylabel("fitness (fraction of D_M)")
     ax.set_ylim(0, 1)
-    ax.set_title(f"coordinated motion, line of 4 s-bots ({device})", fontsize=9)
+    ax.set_title(f"{scenario}, {history['generation'].shape[1]} generations ({device})", fontsize=9)
     ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -237,17 +241,17 @@ def posteval(out_dir, n_trials: int = 100, scenario: str = "coordinated_motion",
         for i in range(len(means))
     ]
     rows = [[r["replication"], r["mean"], r["std"], r["min"]] for r in records]
-    table = common.markdown_table(["replication", "mean (fraction of D_M)", "std", "worst trial"], rows)
-    lo, hi = PAPER_POSTEVAL
+    table = common.markdown_table(["replication", "mean fitness", "std", "worst trial"], rows)
+    lo, hi, which = PAPER_POSTEVAL.get(Path(scenario).stem, (math.nan, math.nan, "no paper value"))
     notes = (
-        f"{len(means)} best controllers, each over {n_trials} trials of 150 cycles: means in "
-        f"[{means.min():.3f}, {means.max():.3f}] (paper, 30 controllers: [{lo}, {hi}]). "
+        f"{scenario}: {len(means)} best controllers, each over {n_trials} trials of {ex.task.n_steps} cycles: means in "
+        f"[{means.min():.3f}, {means.max():.3f}] (paper, {which}: [{lo}, {hi}]). "
         f"{wall:.0f} s on {common.device_label()}."
     )
     fig, axes = common.figure(1, 6.0, 4.0)
     ax = axes[0]
     ax.boxplot(list(fitness), showfliers=True)
-    ax.axhspan(lo, hi, color="tab:green", alpha=0.15, label="paper: range of the 30 means")
+    ax.axhspan(lo, hi, color="tab:green", alpha=0.15, label=f"paper: range of the means ({which})")
     ax.set_xlabel("replication")
     ax.set_ylabel(f"fitness over {n_trials} trials")
     ax.set_ylim(0, 1)
@@ -422,7 +426,12 @@ def _plot_generalization(records, examples):
     import matplotlib.pyplot as plt
 
     n = len(records)
-    fig, axes = plt.subplots(1, n + 1, figsize=(3.0 * (n + 1), 3.4))
+    n_cols = min(n + 1, 4)
+    n_rows = -(-(n + 1) // n_cols)
+    fig, axes = plt.subplots(n_rows, n_cols, figsize=(3.4 * n_cols, 3.4 * n_rows), squeeze=False)
+    axes = axes.ravel()
+    for ax in axes[n + 1 :]:
+        ax.set_visible(False)
     ax = axes[0]
     names = [r["condition"] for r in records]
     x = np.arange(n)
