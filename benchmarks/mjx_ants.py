@@ -1,7 +1,9 @@
 """The five-ant swarm (seed 004): MJX against C MuJoCo, and the evolution reproduced.
 
 ``speed`` (default) prints one JSON line per measurement, on the task's model and
-solver options (Newton, 4 iterations, 8 line-search steps; :mod:`evojax_swarm.physics.mjx.ants`):
+solver options (CG, 4 iterations, 4 line-search steps; :mod:`evojax_swarm.physics.mjx.ants`
+gives the measurements behind them; ``--solver newton --iterations 4 --ls-iterations 8``
+times the previous default):
 
 - ``engine = "mjx"``: ``jit(scan(vmap(substeps)))`` through :mod:`evojax_swarm.physics.mjx.stepping`
   (the pure-JAX Cholesky on CPU), one control step = 4 physics steps, random
@@ -140,7 +142,9 @@ def speed(args):
     backend = jax.default_backend()
     batches = args.batches or (CPU_BATCHES if backend == "cpu" else GPU_BATCHES)
     n_control = args.n_control or (25 if backend == "cpu" else 250)
-    task = AntAggregation()
+    overrides = {k: v for k, v in (("solver", args.solver), ("solver_iterations", args.iterations),
+                                   ("ls_iterations", args.ls_iterations)) if v is not None}
+    task = AntAggregation(**overrides)
     model = stepping.configure(task.swarm.model, task.solver_options)
     common = {"bench": "mjx_ants", "device": device_name(), "backend": backend, "n_ants": task.n_agents,
               "nv": model.nv, "timestep": model.opt.timestep, "solver": task.solver,
@@ -294,6 +298,9 @@ def main(argv=None):
     s.add_argument("--c-nstep", type=int, default=4000, help="mj_step steps on one thread")
     s.add_argument("--c-rollout-nstep", type=int, default=200, help="steps per world for mujoco.rollout")
     s.add_argument("--no-c", action="store_true")
+    s.add_argument("--solver", choices=("newton", "cg"), default=None, help="override the task's solver")
+    s.add_argument("--iterations", type=int, default=None, help="override the task's solver iterations")
+    s.add_argument("--ls-iterations", type=int, default=None, help="override the task's line-search steps")
     r = sub.add_parser("reproduce", help="OpenAI-ES evolution, post-evaluation, Fig. 3 / Fig. 5 plots")
     r.add_argument("--generations", type=int, default=20)
     r.add_argument("--replications", type=int, default=4)

@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 
 from evojax_swarm.experiments import swarmbot
 
@@ -52,3 +53,25 @@ def test_paper_conditions_are_buildable_tasks():
         task = dataclasses.replace(base, n_steps=250, **fields)
         assert task.swarm.n_robots == fields["n_agents"], name
         assert math.isclose(task.max_distance * 100, 184.5, rel_tol=2e-3)  # 25 s at full speed
+
+
+@pytest.mark.slow  # three MJX compiles: ~2 min of CPU
+def test_evolve_posteval_generalize_end_to_end(tmp_path):
+    """The three steps chained on a tiny budget write their files; the evolution is resumable data."""
+    import json
+
+    small = ["generations=2", "chunk=1", "strategy.pop_size=4", "strategy.n_parents=2", "trainer.n_trials=1",
+             "task.n_steps=3", "task.physics_dt=0.1"]
+    res = swarmbot.evolve(tmp_path, n_replications=2, overrides=small, progress=lambda s: None)
+    assert res["timing"]["generations"] == 2
+    lines = [json.loads(x) for x in (tmp_path / "evolution.jsonl").read_text().splitlines()]
+    assert len(lines) == 2 * 2 and {x["replication"] for x in lines} == {0, 1}
+    best = np.load(tmp_path / "best_genomes.npy")
+    assert best.shape == (2, 10) and np.isfinite(best).all()
+    post = swarmbot.posteval(tmp_path, n_trials=2, overrides=small, progress=lambda s: None)
+    assert post["means"].shape == (2,) and np.all((post["means"] >= 0) & (post["means"] <= 1.5))
+    gen = swarmbot.generalize(tmp_path, n_trials=2, n_steps=3, conditions=["line 4"], overrides=small,
+                              progress=lambda s: None)
+    (rec,) = gen["records"]
+    assert rec["condition"] == "line 4" and rec["n_trials"] == 2 and rec["avg_cm"] >= 0
+    assert (tmp_path / "generalization.png").stat().st_size > 0

@@ -313,7 +313,7 @@ def converged_time(heading: np.ndarray, dt: float, tol_deg: float = CONVERGED_DE
 
 def rotational_equilibrium(turret_xy: np.ndarray, centre: np.ndarray, dt: float, full_speed: float) -> bool:
     """Over the last ``EQUILIBRIUM_WINDOW_S`` the formation turns > half a turn, the centre creeps (< 20%)."""
-    k = max(int(round(EQUILIBRIUM_WINDOW_S / dt)), 2)
+    k = min(max(int(round(EQUILIBRIUM_WINDOW_S / dt)), 2), len(centre))
     rel = turret_xy[-k:] - centre[-k:, None, :]
     radius = np.linalg.norm(rel, axis=-1)
     angle = np.unwrap(np.arctan2(rel[..., 1], rel[..., 0]), axis=0)

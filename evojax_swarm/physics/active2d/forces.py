@@ -22,7 +22,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from .grid import CellGrid, block_starts, build_cells, candidates, gather_block
+from .grid import CellGrid, _fill, block_starts, build_cells, candidates, gather_block
 
 Array = jax.Array
 
@@ -36,17 +36,36 @@ __all__ = [
 
 # Where empty slots of the cell table live: far from everything, of zero size.
 _FAR = 1e6
+_TINY2 = 1e-30
 
 
 def _pair_xy(sep_x, sep_y, contact, k_rep):
     """Force of one pair from its separation ``r_i - r_j`` and contact distance
     ``R_i + R_j``, componentwise (no length-2 reductions: XLA's CPU code for those
-    is slow)."""
+    is slow).
+
+    ``k (R_i + R_j - d) / d`` is ``k max(contact / d - 1, 0)``: one rsqrt and no
+    ``where``, so the law is continuous at ``d = R_i + R_j``. (A ``touching`` mask
+    used twice is not: XLA may compute ``d2`` with and without an FMA in two
+    fusions, the two tests then disagree for a pair at the contact distance, and
+    the force jumped to ``k (contact - 1) sep``.) ``d2`` is kept above 1e-30 so a
+    disc's own slot (zero separation) gives exactly zero. The inputs must be finite:
+    the callers put non-finite discs far away (:func:`_far_if_bad`).
+    """
     d2 = sep_x * sep_x + sep_y * sep_y
-    touching = (d2 < contact * contact) & (d2 > 0)
-    # k (R_i + R_j - d) / d, with one rsqrt; the where keeps NaN discs from leaking
-    c = k_rep * (contact * jax.lax.rsqrt(jnp.where(touching, d2, 1.0)) - 1.0)
-    return jnp.where(touching, c * sep_x, 0.0), jnp.where(touching, c * sep_y, 0.0)
+    c = k_rep * jnp.maximum(contact * jax.lax.rsqrt(jnp.maximum(d2, _TINY2)) - 1.0, 0.0)
+    return c * sep_x, c * sep_y
+
+
+def _far_if_bad(position: Array, radius: Array, keep: Array):
+    """Partner data ``x, y, r: f32[n]``: discs not kept (out of play) or not finite
+    (a NaN disc must not poison its neighbours) are moved far away and shrunk."""
+    ok = keep & jnp.all(jnp.isfinite(position), axis=-1)
+    return (
+        jnp.where(ok, position[:, 0], _FAR),
+        jnp.where(ok, position[:, 1], _FAR),
+        jnp.where(ok, radius, 0.0),
+    )
 
 
 def pair_force(x_i: Array, x_j: Array, r_i: Array, r_j: Array, k_rep: Array) -> Array:
@@ -119,12 +138,17 @@ def grid_contact_forces(
     A disc's own slot is skipped because its separation is exactly zero.
     """
     n = position.shape[0]
-    cells = build_cells(grid, position, in_play)
-    # per-slot data in the table's layout, structure of arrays: x, y, radius
-    data = jnp.concatenate([position.T, radius[None, :]], axis=0)
-    data = jnp.concatenate([data, jnp.array([[_FAR], [_FAR], [0.0]], data.dtype)], axis=1)
-    slots = data[:, cells.table.reshape(-1)]
-    starts = block_starts(grid, cells.coords)
+    (nx, ny), cap = grid.shape, grid.capacity
+    f = _fill(grid, position, in_play)
+    # per-slot data in the padded table's layout, structure of arrays: x, y, radius;
+    # each placed disc is scattered to its own slot (unique), the rest is dropped
+    flat = ((f.coords[:, 0] + 1) * (ny + 2) + f.coords[:, 1] + 1) * cap + f.slot
+    flat = jnp.where(in_play & ~f.unplaced, flat, (nx + 2) * (ny + 2) * cap)
+    empty = jnp.array([[_FAR], [_FAR], [0.0]], position.dtype)
+    slots = jnp.broadcast_to(empty, (3, (nx + 2) * (ny + 2) * cap))
+    slots = slots.at[:, flat].set(jnp.stack(_far_if_bad(position, radius, in_play)), mode="drop",
+                                  unique_indices=True)
+    starts = block_starts(grid, f.coords)
 
     def one(args):
         x_i, r_i, start = args
@@ -134,13 +158,11 @@ def grid_contact_forces(
     batch = _default_batch(n) if batch_size is None else batch_size
     force = jax.lax.map(one, (position, radius, starts), batch_size=batch)
     force = jnp.where(in_play[:, None], force, 0.0)
-    return force, cells.overflow | _cutoff_exceeded(grid, radius, in_play)
+    return force, jnp.any(f.unplaced) | _cutoff_exceeded(grid, radius, in_play)
 
 
 def dense_contact_forces(position: Array, radius: Array, in_play: Array, k_rep: Array) -> Array:
     """Contact forces ``f32[n, 2]`` from all ``n^2`` pairs (exact; for tests)."""
-    # out-of-play discs are moved far away and shrunk, so they touch nothing
-    x = jnp.where(in_play[:, None], position, _FAR)
-    r = jnp.where(in_play, radius, 0.0)
-    force = jax.vmap(_force_on_one, (0, 0, None, None, None, None))(x, r, x[:, 0], x[:, 1], r, k_rep)
+    x, y, r = _far_if_bad(position, radius, in_play)
+    force = jax.vmap(_force_on_one, (0, 0, None, None, None, None))(position, radius, x, y, r, k_rep)
     return jnp.where(in_play[:, None], force, 0.0)

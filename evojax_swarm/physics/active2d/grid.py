@@ -96,24 +96,50 @@ def _cell_coords(grid: CellGrid, position: Array) -> Array:
     return jnp.clip(jnp.floor(rel), 0, hi).astype(jnp.int32)
 
 
+@struct.dataclass
+class _Filling:
+    """What one filling of the table gives (internal): cell: int32[n] flat cell of
+    each disc (``n_cells`` out of play); coords: int32[n, 2]; slot: int32[n], the
+    disc's slot in its cell (valid where placed); unplaced: bool[n], in play but
+    left out (its cell is over capacity); winners: int32[capacity, n_cells], the
+    disc of every slot, -1 where empty."""
+
+    cell: Array
+    coords: Array
+    slot: Array
+    unplaced: Array
+    winners: Array
+
+
+def _fill(grid: CellGrid, position: Array, in_play: Array) -> _Filling:
+    n = position.shape[0]
+    ny, n_cells, cap = grid.shape[1], grid.n_cells, grid.capacity
+    coords = _cell_coords(grid, position)
+    cell = jnp.where(in_play, coords[:, 0] * ny + coords[:, 1], n_cells)
+    index = jnp.arange(n, dtype=jnp.int32)
+    unplaced, slot, winners = in_play, jnp.zeros(n, jnp.int32), []
+    # ``capacity`` is static and small: the passes are unrolled (no while loop).
+    # Placed and out-of-play discs scatter to ``n_cells``, out of range, and are
+    # dropped: no spare cell that thousands of updates would contend for.
+    for s in range(cap):
+        target = jnp.where(unplaced, cell, n_cells)
+        winner = jnp.full((n_cells,), -1, jnp.int32).at[target].max(index, mode="drop")
+        won = unplaced & (jnp.take(winner, target, mode="clip") == index)
+        slot = jnp.where(won, s, slot)
+        unplaced = unplaced & ~won
+        winners.append(winner)
+    return _Filling(cell=cell, coords=coords, slot=slot, unplaced=unplaced, winners=jnp.stack(winners))
+
+
 def build_cells(grid: CellGrid, position: Array, in_play: Array) -> CellList:
     """Cell table of the discs ``position: f32[n, 2]`` marked ``in_play: bool[n]``."""
     n = position.shape[0]
     (nx, ny), n_cells, cap = grid.shape, grid.n_cells, grid.capacity
-    coords = _cell_coords(grid, position)
-    cell = jnp.where(in_play, coords[:, 0] * ny + coords[:, 1], n_cells)
-    index = jnp.arange(n, dtype=jnp.int32)
-
-    def fill_slot(unplaced, _):
-        target = jnp.where(unplaced, cell, n_cells)  # placed discs go to a spare cell
-        winner = jnp.full((n_cells + 1,), -1, jnp.int32).at[target].max(index)
-        return unplaced & (winner[target] != index), winner[:n_cells]
-
-    _, slots = jax.lax.scan(fill_slot, in_play, None, length=cap)
-    table = jnp.where(slots < 0, n, slots).T.reshape(nx, ny, cap)
+    f = _fill(grid, position, in_play)
+    table = jnp.where(f.winners < 0, n, f.winners).T.reshape(nx, ny, cap)
     table = jnp.pad(table, ((1, 1), (1, 1), (0, 0)), constant_values=n)
-    occupancy = jnp.max(jnp.bincount(cell, length=n_cells + 1)[:n_cells]).astype(jnp.int32)
-    return CellList(table=table, coords=coords, occupancy=occupancy, overflow=occupancy > cap)
+    occupancy = jnp.max(jnp.bincount(f.cell, length=n_cells + 1)[:n_cells]).astype(jnp.int32)
+    return CellList(table=table, coords=f.coords, occupancy=occupancy, overflow=occupancy > cap)
 
 
 def block_starts(grid: CellGrid, coords: Array) -> Array:
