@@ -164,9 +164,9 @@ class AntAggregation(EpisodeTask):
     progress: str = "displacement"
     ant_contacts: bool = True
     max_ant_pairs: int = 8  # ant-ant geom pairs kept per geom-type group (MJX broad phase)
-    solver: str = "newton"
-    solver_iterations: int = 4  # 1 is unstable for the ant (physics.mjx.ants)
-    ls_iterations: int = 8
+    solver: str = ants_lib.SOLVER.solver  # CG, 4 iterations, 4 line-search steps (physics.mjx.ants)
+    solver_iterations: int = ants_lib.SOLVER.iterations
+    ls_iterations: int = ants_lib.SOLVER.ls_iterations
     jacobian: str = "auto"
     cholesky: str = "auto"
 
