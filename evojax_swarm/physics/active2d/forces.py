@@ -36,7 +36,6 @@ __all__ = [
 
 # Where empty slots of the cell table live: far from everything, of zero size.
 _FAR = 1e6
-_TINY2 = 1e-30
 
 
 def _pair_xy(sep_x, sep_y, contact, k_rep):
@@ -44,28 +43,18 @@ def _pair_xy(sep_x, sep_y, contact, k_rep):
     ``R_i + R_j``, componentwise (no length-2 reductions: XLA's CPU code for those
     is slow).
 
-    ``k (R_i + R_j - d) / d`` is ``k max(contact / d - 1, 0)``: one rsqrt and no
-    ``where``, so the law is continuous at ``d = R_i + R_j``. (A ``touching`` mask
-    used twice is not: XLA may compute ``d2`` with and without an FMA in two
-    fusions, the two tests then disagree for a pair at the contact distance, and
-    the force jumped to ``k (contact - 1) sep``.) ``d2`` is kept above 1e-30 so a
-    disc's own slot (zero separation) gives exactly zero. The inputs must be finite:
-    the callers put non-finite discs far away (:func:`_far_if_bad`).
+    ``k (R_i + R_j - d) / d`` with one rsqrt. The ``d2 > 0`` guard of the rsqrt
+    must not be the ``touching`` test: XLA may compute ``d2`` with an FMA in one
+    fusion and without in another, and when the two tests disagree for a pair at
+    the contact distance, the guarded ``d2 = 1`` made the force jump to
+    ``k (contact - 1) sep`` (up to ~1 N on equal Morphobots, seen on CPU in 3 of 8
+    swarms after 200 benchmark steps). Now a disagreement only decides between 0
+    and a force of ~1 ulp. The final ``where`` keeps NaN discs from leaking.
     """
     d2 = sep_x * sep_x + sep_y * sep_y
-    c = k_rep * jnp.maximum(contact * jax.lax.rsqrt(jnp.maximum(d2, _TINY2)) - 1.0, 0.0)
-    return c * sep_x, c * sep_y
-
-
-def _far_if_bad(position: Array, radius: Array, keep: Array):
-    """Partner data ``x, y, r: f32[n]``: discs not kept (out of play) or not finite
-    (a NaN disc must not poison its neighbours) are moved far away and shrunk."""
-    ok = keep & jnp.all(jnp.isfinite(position), axis=-1)
-    return (
-        jnp.where(ok, position[:, 0], _FAR),
-        jnp.where(ok, position[:, 1], _FAR),
-        jnp.where(ok, radius, 0.0),
-    )
+    touching = (d2 < contact * contact) & (d2 > 0)
+    c = k_rep * (contact * jax.lax.rsqrt(jnp.where(d2 > 0, d2, 1.0)) - 1.0)
+    return jnp.where(touching, c * sep_x, 0.0), jnp.where(touching, c * sep_y, 0.0)
 
 
 def pair_force(x_i: Array, x_j: Array, r_i: Array, r_j: Array, k_rep: Array) -> Array:
@@ -146,7 +135,7 @@ def grid_contact_forces(
     flat = jnp.where(in_play & ~f.unplaced, flat, (nx + 2) * (ny + 2) * cap)
     empty = jnp.array([[_FAR], [_FAR], [0.0]], position.dtype)
     slots = jnp.broadcast_to(empty, (3, (nx + 2) * (ny + 2) * cap))
-    slots = slots.at[:, flat].set(jnp.stack(_far_if_bad(position, radius, in_play)), mode="drop",
+    slots = slots.at[:, flat].set(jnp.concatenate([position.T, radius[None, :]]), mode="drop",
                                   unique_indices=True)
     starts = block_starts(grid, f.coords)
 
@@ -163,6 +152,8 @@ def grid_contact_forces(
 
 def dense_contact_forces(position: Array, radius: Array, in_play: Array, k_rep: Array) -> Array:
     """Contact forces ``f32[n, 2]`` from all ``n^2`` pairs (exact; for tests)."""
-    x, y, r = _far_if_bad(position, radius, in_play)
-    force = jax.vmap(_force_on_one, (0, 0, None, None, None, None))(position, radius, x, y, r, k_rep)
+    # out-of-play discs are moved far away and shrunk, so they touch nothing
+    x = jnp.where(in_play[:, None], position, _FAR)
+    r = jnp.where(in_play, radius, 0.0)
+    force = jax.vmap(_force_on_one, (0, 0, None, None, None, None))(x, r, x[:, 0], x[:, 1], r, k_rep)
     return jnp.where(in_play[:, None], force, 0.0)

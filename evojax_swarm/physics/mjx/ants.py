@@ -89,7 +89,8 @@ Newton 1 / 4        diverges (3.0 s, 1.5 s, 2.8 s, 1.0 s)    CG 2 / 8           
 
 CG 4 / 4 stays within MuJoCo's defaults' range (+0.1 m at most); 2 iterations of
 either solver let ants hop (1.5-2.6 m), Newton with 1 diverges.
-MJX_STABILITY_PLACEHOLDER
+MJX (float32) with CG 4 / 4, the same test on 4 worlds: every state finite,
+torsos 0.21-1.30 m.
 
 Contacts, pruned for MJX (its cost grows with every candidate pair, each one a
 fixed contact slot and constraint rows, whether touching or not):
