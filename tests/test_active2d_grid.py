@@ -110,3 +110,16 @@ def test_nan_disc_does_not_poison_its_neighbours():
     f_nan, _ = a.grid_contact_forces(grid, pos.at[10].set(jnp.nan), rad, in_play, K_REP)
     others = np.arange(len(pos)) != 10
     assert np.all(np.isfinite(np.asarray(f_nan)[others]))
+
+
+def test_pair_at_the_contact_distance_feels_no_kick():
+    # A pair found after 200 steps of the benchmark, at the contact distance 2R to
+    # the last ulp. The former law used its touching test twice; XLA's CPU code
+    # evaluated the two copies differently (FMA) and gave this pair 0.71 N.
+    from evojax_swarm.physics.active2d.forces import _pair_xy
+
+    sep = np.array([3170183170, 1025095648], np.uint32).view(np.float32)
+    fx, fy = jax.jit(jax.vmap(_pair_xy, (0, 0, 0, None)))(
+        jnp.full(8, sep[0]), jnp.full(8, sep[1]), jnp.full(8, 2 * R, jnp.float32), K_REP
+    )
+    assert np.abs(np.asarray(fx)).max() < 1e-6 and np.abs(np.asarray(fy)).max() < 1e-6

@@ -6,23 +6,65 @@ overlapping pair sits in the same or in adjacent cells. Each step:
 
 1. every disc gets a cell (discs outside the region are clamped to the border
    cells; clamping never separates two neighbours, it can only crowd a cell);
-2. the cell table ``int32[nx + 2, ny + 2, capacity]`` is filled without a sort:
-   pass ``s`` scatters, into every cell, the largest index of the discs not yet
-   placed (``scatter-max``), which becomes slot ``s``. ``capacity`` passes fill the
-   table; empty slots and a ring of empty cells around the grid hold the
-   sentinel ``n``, so the 3x3 block of any cell is in range;
+2. the slots are filled without a sort: pass ``s`` scatters, into every cell, the
+   largest index of the discs not yet placed (``scatter-max``), which becomes slot
+   ``s``. The ``capacity`` passes are unrolled (no while loop); discs already
+   placed, or out of play, scatter to an index out of range and are dropped (not
+   to a spare cell, which on a GPU would take thousands of contending atomics).
+   Each disc learns its slot, so the force pass scatters the ``n`` discs' data
+   into the padded slot layout (unique indices) instead of gathering the whole
+   table. :func:`build_cells` still returns the index table
+   ``int32[nx + 2, ny + 2, capacity]``: empty slots and a ring of empty cells
+   around the grid hold the sentinel ``n``, so the 3x3 block of any cell is in range;
 3. in that layout the three cells ``(cx + dx, cy - 1 .. cy + 1)`` are contiguous,
    so a disc's ``9 * capacity`` candidates are three contiguous slices.
 
 A cell holding more than ``capacity`` discs cannot be represented: the table
-keeps ``capacity`` of them and ``overflow`` is set. A dropped pair is an error,
-never silent: the integrator ORs this flag into ``World.overflow`` and the caller
-must rebuild with a larger capacity (:func:`required_capacity`, outside ``jit``),
-as jax-md does with its neighbour lists.
+keeps ``capacity`` of them and ``overflow`` is set (in the force path: some disc
+in play is left unplaced after the passes, the same condition as ``occupancy >
+capacity`` without the ``bincount``). A dropped pair is an error, never silent:
+the integrator ORs this flag into ``World.overflow`` and the caller must rebuild
+with a larger capacity (:func:`required_capacity`, outside ``jit``), as jax-md
+does with its neighbour lists.
 
-Cost per step: ``capacity`` scatters of ``n`` indices, one gather of the table,
-and ``9 * capacity`` pair evaluations per disc; no sort (XLA's CPU sort is slow)
-and no scatter of forces.
+Cost per step: ``capacity`` scatters of ``n`` indices, one scatter of the discs'
+data, and ``9 * capacity`` pair evaluations per disc; no sort (XLA's CPU sort is
+slow) and no scatter of forces.
+
+Measurements (CPU only, 2 shared Xeon cores under other load, jax 0.10.2; ratios
+of the old code to this one, interleaved in one process, compile apart; the
+benchmark system of ``benchmarks/active2d_scaling.py``, packing 0.5, capacity 4,
+dt = 0.01 s, rbg keys):
+
+* where a step goes (8 swarms x 8192, vmapped): contact forces ~80 % (of that
+  the cell build ~10 %, the rest the windowed gathers of the 3 x 12 candidate
+  slots and the pair law; a variant that only gathers is no faster), random
+  numbers (``normal(n, 3)`` + ``bits(n)``) ~20 %, walls and holes < 1 %; rbg and
+  threefry cost the same on CPU;
+* full rollout, old / new: 1 x 512: 1.03; 1 x 2048: 1.14; 1 x 8192: 1.15-1.16;
+  8 x 512: 1.37-1.39; 8 x 2048: 1.05; 8 x 8192: 1.05; 16 x 8192: 1.02 (the force
+  pass alone, outside a rollout: 0.96-1.01, i.e. within noise);
+* tried and rejected on CPU: a per-cell dense pass (``[cap, nx, ny]`` arrays,
+  static shifted slices, all 9 neighbour cells or the half shell of 5 with the
+  reactions added by shifted pads: no gathers, but 144 or 80 slot pairs per cell
+  against 36 per disc at 0.64 discs per cell): 6x and 4x slower (with the
+  capacity axis minor: 15x, 10x); candidate index gathers ``[n, 36]`` instead of
+  windowed slices: 2x slower (4x without chunks); three windows summed apart, or
+  x, y, r sliced apart: 1.5x slower; chunks of 128 / 2048 discs: 1.1x / 1.5x
+  slower than 512; ``k max(contact / d - 1, 0)`` without ``where``: as fast
+  standalone but 2x slower inside an unbatched rollout (XLA CPU codegen). A
+  Verlet skin cannot be exact here: cells are exactly the cutoff wide, so a skin
+  needs larger cells (more discs per cell, a new capacity meaning).
+
+Fixed on the way: the old pair law gave a pair at the contact distance a kick
+of up to ``k (1 - R_i - R_j) d`` (0.7-1.1 N, in 3 of 8 benchmark swarms after 200
+steps; the dense path had it too, so the equivalence tests could not see it): see
+``forces._pair_xy``. Against a float64 reference the grid forces now agree to
+2e-7 N.
+
+Not measured here: the H100 (no device). The changes aimed at it are the unrolled
+passes (no while loop), the dropped instead of contended scatters, no
+``bincount`` and the ``n``-sized data scatter; their effect there is unknown.
 """
 
 from __future__ import annotations
