@@ -150,7 +150,9 @@ def test_formation_builds_and_steps(name, make, links):
     # rigid: one free body + (turret hinge, 2 wheels) per s-bot, no constraint rows for links
     assert model.neq == (0 if links == "rigid" else len(formation.links))
     n_free = 1 if links == "rigid" else swarm.n_robots + formation.has_object
-    assert model.nv == 6 * n_free + 3 * swarm.n_robots
+    # a rigid swarm-bot's object slides vertically (it rests on the floor under its own weight)
+    n_lift = int(links == "rigid" and formation.has_object)
+    assert model.nv == 6 * n_free + 3 * swarm.n_robots + n_lift
     assert (swarm.object_body >= 0) == formation.has_object
     # Every turret starts one link length from the turret it grips.
     pos = np.asarray(formation.positions)
@@ -243,3 +245,22 @@ def test_pure_jax_cholesky_matches_scipy_and_removes_every_lapack_call():
         hlo = jax.jit(jax.vmap(lambda d: sbots.substeps(mx, d, 1, options))).lower(batch).as_text()
         assert ("lapack" in hlo) == calls
     assert jax.scipy.linalg.cho_factor is not stepping.cho_factor  # the patch is lifted
+
+
+def test_rigid_object_rests_on_the_floor_under_its_own_weight():
+    """Fused into the rigid swarm-bot the object carried 12 of 27 N and its friction pinned the robots."""
+    import mujoco
+
+    swarm = sbots.build(sbots.around_object(4, 0.1, 0.02))
+    model, data = swarm.model, mujoco.MjData(swarm.model)
+    data.qpos[:] = swarm.qpos_rest
+    mujoco.mj_forward(model, data)
+    object_geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "object")
+    normal = 0.0
+    for i in range(data.ncon):
+        if object_geom in (data.contact[i].geom1, data.contact[i].geom2):
+            f = np.zeros(6)
+            mujoco.mj_contactForce(model, data, i, f)
+            normal += f[0]
+    weight = model.body_mass[swarm.object_body] * 9.81
+    np.testing.assert_allclose(normal, weight, rtol=0.15)
