@@ -179,3 +179,14 @@ def test_html_replay_reports_script_errors(trial, tmp_path):
     path.write_text(text.replace("  render();\n  var status", "  throw new Error('boom');\n  var status", 1))
     status, errors = _status_and_errors(_chromium(tmp_path, path.as_uri(), "--dump-dom"))
     assert "boom" in errors and not status.startswith("rendered")
+
+
+def test_trajectory_lines_break_where_the_world_restarts():
+    from evojax_swarm.io.replay import _broken, _jumps
+
+    xy = np.zeros((5, 2, 2))
+    xy[:, :, 0] = np.array([0.0, 0.01, 0.02, 1.0, 1.01])[:, None]  # frame 2 -> 3: a 1 m restart
+    jump = _jumps(xy, dt=0.1)
+    assert jump.tolist() == [False, False, True, False]
+    line = _broken(xy[:, 0], jump)
+    assert line.shape == (6, 2) and np.isnan(line[3]).all() and not np.isnan(np.delete(line, 3, axis=0)).any()

@@ -226,6 +226,22 @@ def _draw_swarmbot(ax, rec: Recording, frame: int, *, final: bool, colours) -> N
         ax.plot(*np.stack([p, tip]).T, color="0.15" if final else colours[i], lw=0.9, zorder=4)
 
 
+def _jumps(xy: np.ndarray, dt: float, max_speed: float = 1.0) -> np.ndarray:
+    """bool[T - 1]: frames k -> k + 1 where some s-bot moved faster than ``max_speed`` m/s."""
+    step = np.linalg.norm(np.diff(xy, axis=0), axis=-1).max(axis=-1)
+    return step > max_speed * max(dt, 1e-9)
+
+
+def _broken(path: np.ndarray, jump: np.ndarray) -> np.ndarray:
+    """``path`` [T, 2] with a NaN row after every jump, so matplotlib lifts the pen."""
+    rows = []
+    for k in range(len(path)):
+        rows.append(path[k])
+        if k < len(jump) and jump[k]:
+            rows.append(np.full(2, np.nan))
+    return np.asarray(rows)
+
+
 def plot_trajectories(
     recordings: Recording | Sequence[Recording],
     path: str | os.PathLike,
@@ -270,13 +286,16 @@ def plot_trajectories(
             ax.add_patch(rect)
             lo = np.minimum(lo, centre - np.linalg.norm(half) - 0.02)
             hi = np.maximum(hi, centre + np.linalg.norm(half) + 0.02)
+        # A task that restarts its world mid-episode (hole avoidance's second sub-epoch)
+        # jumps between two frames: break the lines there instead of drawing the jump.
+        jump = _jumps(xy, rec.dt)
         for i in range(xy.shape[1]):
-            ax.plot(xy[:, i, 0], xy[:, i, 1], color=colours[i], lw=1.0, zorder=2, label=f"s-bot {i}")
+            ax.plot(*_broken(xy[:, i], jump).T, color=colours[i], lw=1.0, zorder=2, label=f"s-bot {i}")
             ax.plot(*xy[0, i], "o", ms=2.5, color=colours[i], zorder=2)
         _draw_swarmbot(ax, rec, 0, final=False, colours=colours)
         _draw_swarmbot(ax, rec, rec.n_frames - 1, final=True, colours=colours)
         c = rec.centre
-        ax.plot(c[:, 0], c[:, 1], color="black", lw=0.8, ls=":", zorder=5, label="centre")
+        ax.plot(*_broken(c, jump).T, color="black", lw=0.8, ls=":", zorder=5, label="centre")
         ax.plot(*c[0], "x", color="black", ms=7, mew=1.5, zorder=6, label="start")
         ax.plot(*c[-1], "*", color="black", ms=9, zorder=6, label="end")
         # equal aspect, square panel: pad the shorter side
