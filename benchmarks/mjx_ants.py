@@ -164,31 +164,16 @@ def speed(args):
 
 
 # -- reproduce --------------------------------------------------------------------
-def _replicated_chunk(trainer, chunk: int):
-    """jit(vmap(scan of ``chunk`` generations)): ``Trainer.replicate`` in resumable pieces.
-
-    ``Trainer.replicate`` compiles init + all generations as one call; here the host
-    sees the states after every chunk (progress lines, incremental results, the
-    wall-clock budget), at the price of using the trainer's generation function.
-    """
-
-    def one(state):
-        return jax.lax.scan(lambda c, _: trainer._generation(c, trainer.params), state, None, length=chunk)
-
-    return jax.jit(jax.vmap(one))
-
-
 def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dict:
     from evojax_swarm import experiment
 
-    raw = experiment.apply_overrides(experiment.load_scenario(SCENARIOS[variant]), args.set)
+    chunk = max(1, min(args.chunk, args.generations))
+    raw = experiment.apply_overrides(experiment.load_scenario(SCENARIOS[variant]), [*args.set, f"chunk={chunk}"])
     exp = experiment.build(raw)
     trainer, task = exp.trainer, exp.task
     pop = trainer.n_teams * trainer.n_trials
     keys = jax.random.split(jax.random.key(exp.seed + 1000 * list(SCENARIOS).index(variant)), args.replications)
-    states = jax.jit(jax.vmap(trainer.init))(keys)
-    chunk = max(1, min(args.chunk, args.generations))
-    run_chunk = _replicated_chunk(trainer, chunk)
+    states = trainer.init_many(keys)
     log_path = out_dir / f"generations_{variant}.jsonl"
     log = open(log_path, "w")
     history: list[dict] = []
@@ -199,13 +184,12 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
         if done and time.perf_counter() - t_start + last > budget_s:
             print(f"[{variant}] wall-clock budget {budget_s:.0f} s reached after {done} generations", flush=True)
             break
+        n = min(chunk, args.generations - done)
         t0 = time.perf_counter()
-        states, metrics = run_chunk(states)
-        metrics = jax.device_get(metrics)
+        states, metrics = trainer.run_many(states, n)  # one compiled chunk; a shorter last one reuses it
         last = time.perf_counter() - t0
         if compile_s is None:
             compile_s = last
-        n = min(chunk, args.generations - done)
         for g in range(n):
             for r in range(args.replications):
                 eval_steps[r] += float(metrics["mean/steps"][r, g]) * pop

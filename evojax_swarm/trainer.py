@@ -246,23 +246,26 @@ class Trainer:
         callback: Callable[[TrainState, dict], Any] | None = None,
     ) -> tuple[TrainState, dict[str, np.ndarray]]:
         """Run ``n_generations`` in compiled chunks; ``callback(state, chunk_history)`` after each."""
+        return self._run_chunks(self._chunk_jit, state, n_generations, callback, time_axis=0)
+
+    def _run_chunks(self, chunk_fn, state, n_generations: int, callback, time_axis: int):
+        """``chunk_fn`` (compiled once) until ``n_generations`` ran; history along ``time_axis``."""
         if n_generations < 0:
             raise ValueError(f"n_generations must be >= 0, got {n_generations}")
         pieces: list[dict[str, np.ndarray]] = []
         remaining = n_generations
         while remaining > 0:
             n_active = min(self.chunk, remaining)
-            state, metrics = self._chunk_jit(state, self.params, jnp.int32(n_active))
-            metrics = jax.device_get(metrics)
-            piece = {k: np.asarray(v)[:n_active] for k, v in metrics.items()}
+            state, metrics = chunk_fn(state, self.params, jnp.int32(n_active))
+            active = (slice(None),) * time_axis + (slice(0, n_active),)
+            piece = {k: np.asarray(v)[active] for k, v in jax.device_get(metrics).items()}
             pieces.append(piece)
             remaining -= n_active
             if callback is not None:
                 callback(state, piece)
         if not pieces:
             return state, {}
-        history = {k: np.concatenate([p[k] for p in pieces]) for k in pieces[0]}
-        return state, history
+        return state, {k: np.concatenate([p[k] for p in pieces], axis=time_axis) for k in pieces[0]}
 
     def replicate(self, keys: Array, n_generations: int) -> tuple[TrainState, dict[str, np.ndarray]]:
         """Independent replications, one per key, run together: ``vmap`` of init + scan.
@@ -301,21 +304,7 @@ class Trainer:
         after each chunk) and resumed; a shorter last chunk does not recompile.
         History arrays are ``[n_replications, n_generations]``.
         """
-        if n_generations < 0:
-            raise ValueError(f"n_generations must be >= 0, got {n_generations}")
-        pieces: list[dict[str, np.ndarray]] = []
-        remaining = n_generations
-        while remaining > 0:
-            n_active = min(self.chunk, remaining)
-            states, metrics = self._chunk_many_jit(states, self.params, jnp.int32(n_active))
-            piece = {k: np.asarray(v)[:, :n_active] for k, v in jax.device_get(metrics).items()}
-            pieces.append(piece)
-            remaining -= n_active
-            if callback is not None:
-                callback(states, piece)
-        if not pieces:
-            return states, {}
-        return states, {k: np.concatenate([p[k] for p in pieces], axis=1) for k in pieces[0]}
+        return self._run_chunks(self._chunk_many_jit, states, n_generations, callback, time_axis=1)
 
     @property
     def compiled_chunks(self) -> int:
