@@ -201,6 +201,26 @@ def test_phototaxis_experiment_quick_writes_table_and_plot(tmp_path):
     assert result["lit"].shape[:3] == (2, 2, 1)  # run-and-tumbles x designs x seeds
 
 
+def test_scaling_run_in_pieces_keeps_earlier_sizes_with_the_same_physics(tmp_path):
+    from evojax_swarm.experiments import get
+
+    run = get("scaling").run
+    quiet = lambda s: None  # noqa: E731
+    small = ["seeds=1", "base_duration=8.0", "chunk=8.0", "record_dt=1.0"]
+    first = run(tmp_path, "quick", [*small, "sizes=[16]"], progress=quiet)["records"]
+    second = run(tmp_path, "quick", [*small, "sizes=[32]", "keep=true"], progress=quiet)["records"]
+    assert sorted(r["n_agents"] for r in second) == [16, 16, 32, 32]
+    kept = [r for r in second if r["n_agents"] == 16]
+    for old, new in zip(first, kept):
+        assert (old["n_agents"], old["design"]) == (new["n_agents"], new["design"])
+        np.testing.assert_allclose(new["curve_F_mean"], old["curve_F_mean"], rtol=1e-6)
+    table = open(tmp_path / "morphobots_scaling_quick.md").read()
+    assert "| 16 |" in table and "| 32 |" in table
+    # other physics: the earlier size is not mixed in
+    third = run(tmp_path, "quick", [*small, "sizes=[32]", "keep=true", "v0=0.04"], progress=quiet)["records"]
+    assert sorted(r["n_agents"] for r in third) == [32, 32]
+
+
 def test_parameter_files_load_in_every_profile():
     from evojax_swarm.experiments import EXPERIMENTS, common
 

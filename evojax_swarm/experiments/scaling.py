@@ -19,11 +19,18 @@ Each size runs ``len(designs) x seeds`` swarms in one vmapped, compiled chunk
 function, chunk after chunk until every swarm has F >= 1/2 or the horizon
 ``base_duration * N / 64`` (or the wall-clock budget per size) runs out; a swarm
 that never reaches 1/2 is reported as censored (T_1/2 > the time simulated).
+
+A study can be run in pieces (the small sizes on a CPU, the large ones on a GPU):
+with ``keep = true`` the sizes already in the output ``.jsonl`` that were run with
+the same physical parameters are kept, only the sizes asked for are (re)run, and the
+table and figure cover both. Every record carries its mean F(t) curve for that.
 """
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -38,6 +45,33 @@ from evojax_swarm.tasks.morphobots import (
 __all__ = ["run"]
 
 DESIGNS = ("fronter", "aligner")
+#: what must agree for a size measured in another run to be kept (``keep = true``)
+PHYSICS_KEYS = ("dt", "k_rep", "v0", "rot_diffusion", "stopped_mobility", "persistence_s", "threshold",
+                "arena_diameter", "spot_diameter")  # fmt: skip
+
+
+def _stem(profile: str) -> str:
+    return "morphobots_scaling" + ("" if profile == "default" else f"_{profile}")
+
+
+def _kept_records(out_dir, profile, cfg, progress) -> list[dict]:
+    """Records of earlier runs in ``out_dir`` with the same physics (and a curve)."""
+    path = Path(out_dir) / f"{_stem(profile)}.jsonl"
+    if not cfg.get("keep") or not path.exists():
+        return []
+    physics = {k: cfg[k] for k in PHYSICS_KEYS}
+    kept, skipped = [], set()
+    for line in path.read_text().splitlines():
+        r = _nan_for_null(json.loads(line))
+        if r.get("physics") == physics and "curve_t_s" in r and r["n_agents"] not in cfg["sizes"]:
+            kept.append(r)
+        elif r["n_agents"] not in cfg["sizes"]:
+            skipped.add(r["n_agents"])
+    if skipped:
+        progress(f"scaling: not keeping N = {sorted(skipped)} from {path} (other parameters or no F(t) curve)")
+    if kept:
+        progress(f"scaling: keeping N = {sorted({r['n_agents'] for r in kept})} from {path}")
+    return kept
 
 
 def _diffusion_half_time(n, cfg, d_coef) -> float:
@@ -53,7 +87,10 @@ def run(out_dir, profile: str = "default", overrides=(), progress=print) -> dict
     system["tau_run"] = common.tau_run_for(cfg["persistence_s"], cfg["rot_diffusion"])
     d_coef = run_and_tumble_diffusion(v0=cfg["v0"], tau_run=system["tau_run"], rot_diffusion=cfg["rot_diffusion"])
     seeds = cfg["seeds"]
-    records, curves = [], {}
+    physics = {k: cfg[k] for k in PHYSICS_KEYS}
+    records = _kept_records(out_dir, profile, cfg, progress)
+    curves = {r["n_agents"]: _curve_of(records, r["n_agents"]) for r in records}
+    paths = None
     for n in cfg["sizes"]:
         n_seeds = seeds if n <= cfg["many_seeds_up_to"] else cfg["seeds_large"]
         batch = common.phototaxis_batch(
@@ -70,7 +107,7 @@ def run(out_dir, profile: str = "default", overrides=(), progress=print) -> dict
             max_wall_s=cfg["max_wall_s_per_size"], progress=progress,
         )  # fmt: skip
         lit = lit.reshape(len(DESIGNS), n_seeds, -1)
-        curves[n] = (times, lit)
+        curves[n] = (times, lit.mean(axis=1, keepdims=True))
         t_diff = _diffusion_half_time(n, cfg, d_coef)
         for k, d in enumerate(DESIGNS):
             halves = [common.half_time(times, lit[k, s]) for s in range(n_seeds)]
@@ -81,12 +118,28 @@ def run(out_dir, profile: str = "default", overrides=(), progress=print) -> dict
                 "t_half_mean_s": float(np.mean(reached)) if len(reached) == n_seeds else math.nan,
                 "censored": n_seeds - len(reached), "simulated_s": float(times[-1]),
                 "t_half_diffusion_limited_s": t_diff, "F_final": float(lit[k, :, -1].mean()),
-                "info": info, "device": common.device_label(),
+                "info": info, "device": common.device_label(), "physics": physics,
+                "curve_t_s": times, "curve_F_mean": lit[k].mean(axis=0),
             })  # fmt: skip
 
         # Written after every size: a run cut short keeps the sizes it finished.
-        paths = _report(out_dir, profile, cfg, cfg["sizes"][: cfg["sizes"].index(n) + 1], records, curves, system, d_coef)
+        paths = _report(out_dir, profile, cfg, sorted(curves), records, curves, system, d_coef)
     return {"paths": paths, "records": records}
+
+
+def _nan_for_null(x):
+    """JSON lines store NaN (censored T_1/2) as null: read it back as NaN."""
+    if isinstance(x, dict):
+        return {k: _nan_for_null(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_nan_for_null(v) for v in x]
+    return math.nan if x is None else x
+
+
+def _curve_of(records, n):
+    """``(times, lit[design, 1, T])`` of size ``n`` from its records' mean curves."""
+    by = {r["design"]: r for r in records if r["n_agents"] == n}
+    return np.asarray(by[DESIGNS[0]]["curve_t_s"]), np.stack([np.asarray(by[d]["curve_F_mean"])[None] for d in DESIGNS])
 
 
 def _report(out_dir, profile, cfg, sizes, records, curves, system, d_coef) -> dict:
@@ -122,15 +175,17 @@ def _report(out_dir, profile, cfg, sizes, records, curves, system, d_coef) -> di
     styles = ["-", "--", "-.", ":"]
     for j, n in enumerate(sizes):
         times, lit = curves[n]
+        shade = 0.3 + 0.7 * j / max(1, len(sizes) - 1)  # larger N: darker
         for k, d in enumerate(DESIGNS):
             axes[0].plot(times * 64 / n / 60, lit[k].mean(0), color=COLOURS[d], ls=styles[j % 4], lw=1,
-                         label=f"{d}s N={n}")  # fmt: skip
+                         alpha=shade, label=f"{d}s N={n}")  # fmt: skip
     axes[0].axhline(0.5, color="k", lw=0.5)
     axes[0].set_xlabel("t · 64/N (min)")
     axes[0].set_ylabel("F")
     axes[0].set_title("Fig. 6G: F(t), time rescaled by N/64")
     axes[0].legend(fontsize=6, ncol=2)
     axes[0].grid(alpha=0.3)
+    records = sorted(records, key=lambda r: r["n_agents"])
     for d in DESIGNS:
         rs = [r for r in records if r["design"] == d]
         ns = [r["n_agents"] for r in rs]
@@ -156,8 +211,7 @@ def _report(out_dir, profile, cfg, sizes, records, curves, system, d_coef) -> di
         f"{common.persistence_label(cfg['persistence_s'])} (tau_run = {system['tau_run']:.2f} s, "
         f"D = {d_coef * 1e4:.0f} cm²/s)."
     )
-    stem = "morphobots_scaling" + ("" if profile == "default" else f"_{profile}")
-    paths = common.write_results(out_dir, stem, records, table, fig, notes)
+    paths = common.write_results(out_dir, _stem(profile), records, table, fig, notes)
     return paths
 
 
