@@ -137,32 +137,55 @@ FORMATIONS = [
     ("line4_weld", lambda: sbots.line(4), "weld"),
     ("object4_weld", sbots.around_object, "weld"),
     ("line4_semirigid", lambda: sbots.line(4), "semirigid"),
+    ("square4_semirigid", sbots.square, "semirigid"),
+    ("star8_semirigid", sbots.star, "semirigid"),
+    ("object4_semirigid", sbots.around_object, "semirigid"),
+    ("line4_semirigid_free", lambda: sbots.line(4), "semirigid_free"),
 ]
 
 
 @pytest.mark.parametrize("name,make,links", FORMATIONS, ids=[f[0] for f in FORMATIONS])
 def test_formation_builds_and_steps(name, make, links):
     formation = make()
-    swarm = sbots.build(formation, links=links)
+    pivot = None if links == "semirigid_free" else 20.0
+    links = links.replace("_free", "")
+    swarm = sbots.build(formation, links=links, pivot_range=pivot)
     model = sbots.configure(swarm.model)
-    assert swarm.n_robots == {"line6": 6, "star8": 8}.get(name, 4)
+    tree = links == "semirigid" and pivot is not None
+    assert swarm.n_robots == {"line6": 6, "star8": 8}.get(name.split("_")[0], 4)
     assert model.nu == 3 * swarm.n_robots and model.nsensordata == 3 * swarm.n_robots
-    # rigid: one free body + (turret hinge, 2 wheels) per s-bot, no constraint rows for links
-    assert model.neq == (0 if links == "rigid" else len(formation.links))
-    n_free = 1 if links == "rigid" else swarm.n_robots + formation.has_object
-    # a rigid swarm-bot's object slides vertically (it rests on the floor under its own weight)
-    n_lift = int(links == "rigid" and formation.has_object)
-    assert model.nv == 6 * n_free + 3 * swarm.n_robots + n_lift
+    n_links = len(formation.links)
+    n_loops = n_links - (swarm.n_robots + formation.has_object - 1)  # links that close a loop
+    if links == "rigid":
+        # one free body + (turret hinge, 2 wheels) per s-bot, no constraint rows for links;
+        # a rigid swarm-bot's object slides vertically (it rests on the floor under its own weight)
+        assert model.neq == 0 and swarm.roots_are_centroid
+        assert model.nv == 6 + 3 * swarm.n_robots + formation.has_object
+    elif tree:
+        # one free root, a limited pivot per tree link (+ a vertical slide on an object),
+        # a connect only where a link closes a loop
+        assert model.neq == n_loops and not swarm.roots_are_centroid
+        assert model.nv == 6 + (n_links - n_loops) * (1 + formation.has_object) + 3 * swarm.n_robots
+        pivots = [j for j in range(model.njnt) if model.joint(j).name.startswith("pivot")]
+        assert len(pivots) == n_links - n_loops
+        assert model.jnt_limited[pivots].all()
+        np.testing.assert_allclose(model.jnt_range[pivots], [[-math.radians(20), math.radians(20)]] * len(pivots), rtol=1e-6)
+    else:  # free bodies joined by equalities
+        assert model.neq == n_links and swarm.roots_are_centroid
+        assert model.nv == 6 * (swarm.n_robots + formation.has_object) + 3 * swarm.n_robots
     assert (swarm.object_body >= 0) == formation.has_object
     # Every turret starts one link length from the turret it grips.
     pos = np.asarray(formation.positions)
     for a, b in formation.links:
         if b >= 0:
             np.testing.assert_allclose(np.linalg.norm(pos[a] - pos[b]), 2 * 0.058 + 0.02, rtol=1e-6)
-    # C MuJoCo: 2 s of random wheel commands stay finite, on the floor, linked.
+    # C MuJoCo: the rest pose keeps the layout; 2 s of random wheel commands stay
+    # finite, on the floor, linked.
     rng = np.random.default_rng(0)
     d = mujoco.MjData(model)
     d.qpos[:] = swarm.qpos_rest
+    mujoco.mj_forward(model, d)
+    np.testing.assert_allclose(d.xpos[swarm.turret_body, :2], pos, atol=2e-3)
     w = rng.uniform(-W_MAX, W_MAX, (swarm.n_robots, 2))
     ctrl = np.concatenate([w, swarm.geometry.k * (w[:, :1] - w[:, 1:])], axis=1).reshape(-1)
     d.ctrl[:] = ctrl
@@ -171,16 +194,98 @@ def test_formation_builds_and_steps(name, make, links):
     assert np.all(np.isfinite(d.qpos))
     z = d.xpos[swarm.chassis_body, 2]
     assert np.all(np.abs(z - swarm.geometry.wheel_radius) < 0.01), z
+    for a, b in formation.links:  # the grip holds: the turrets stay about one link apart
+        centre_b = d.xpos[swarm.object_body if b < 0 else swarm.turret_body[b], :2]
+        reach = (formation.object_radius if b < 0 else 0.058) + 0.058 + 0.02
+        assert np.linalg.norm(d.xpos[swarm.turret_body[a], :2] - centre_b) < reach + 0.005
     # MJX: the model is supported (every collision pair has an MJX function) and steps.
     mx = mjx.put_model(model)
     dx = mjx.make_data(mx).replace(qpos=jnp.asarray(swarm.qpos_rest, jnp.float32), ctrl=jnp.asarray(ctrl, jnp.float32))
-    if links != "weld" and (links == "semirigid" or formation.has_object):  # cylinder contacts: run
+    turret_contacts = links == "semirigid" and (pivot is None or n_loops > 0)
+    if links != "weld" and (turret_contacts or formation.has_object):  # cylinder contacts: run
         out = _compiled(lambda d: sbots.substeps(mx, d, 20), dx)(dx)
         assert np.all(np.isfinite(np.asarray(out.qpos)))
         assert np.all(np.isfinite(np.asarray(out.sensordata)))
     else:  # tracing is enough to prove support; C above proved the dynamics
         shapes = jax.eval_shape(lambda d: sbots.substeps(mx, d, 2), dx)
         assert shapes.qpos.shape == (model.nq,)
+
+
+def _yaw(quat):
+    w, x, y, z = np.moveaxis(np.asarray(quat), -1, 0)
+    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def _spin_against_still(pivot):
+    """Line of 2, semi-rigid: s-bot 0 spins in place (turret motor off), s-bot 1 stands still."""
+    swarm = sbots.build(sbots.line(2), links="semirigid", pivot_range=pivot)
+    model = sbots.configure(swarm.model, sbots.SolverOptions(jacobian="sparse"))
+    ctrl = np.zeros(model.nu)
+    ctrl[0:2] = W_MAX, -W_MAX  # the turret's servo drags it round with the chassis
+    return swarm, model, swarm.qpos_rest.copy(), ctrl
+
+
+@pytest.mark.parametrize("pivot", [10.0, 20.0, 45.0])
+def test_semirigid_pivot_stays_within_its_range(pivot):
+    """C MuJoCo: the pivot stops at its range; the free pivot turns on until the turrets touch."""
+    bounds = {}
+    for p in (pivot, None):
+        swarm, model, qpos, ctrl = _spin_against_still(p)
+        d = mujoco.MjData(model)
+        d.qpos[:], d.ctrl[:] = qpos, ctrl
+        rel = []
+        for _ in range(500):
+            mujoco.mj_step(model, d)
+            rel.append(_yaw(d.xquat[swarm.turret_body[0]]) - _yaw(d.xquat[swarm.turret_body[1]]))
+        rel = np.degrees(np.abs(np.angle(np.exp(1j * np.asarray(rel)))))
+        bounds[p] = rel.max()
+        assert rel[-100:].min() > min(0.8 * (p or 60), 50)  # pressed against the stop
+        # the s-bot still stands on its wheels, and the chassis reads the pull of the grip
+        assert np.all(np.abs(d.xpos[swarm.chassis_body, 2] - swarm.geometry.wheel_radius) < 0.01)
+    assert bounds[pivot] < pivot + 2.0, bounds  # a soft stop: within 2 degrees
+    assert bounds[None] > 55.0, bounds  # free: until the turrets touch (63.7 deg)
+
+
+def test_semirigid_pivot_limit_holds_in_mjx():
+    swarm, model, qpos, ctrl = _spin_against_still(20.0)
+    mx = mjx.put_model(model)
+    d0 = mjx.make_data(mx).replace(qpos=jnp.asarray(qpos, jnp.float32), ctrl=jnp.asarray(ctrl, jnp.float32))
+    turrets = jnp.asarray(swarm.turret_body)
+
+    def run(d):
+        def body(d, _):
+            d = sbots.substeps(mx, d, 1)
+            return d, (d.xquat[turrets], sbots.swarm_traction(d, swarm))
+
+        return jax.lax.scan(body, d, None, length=300)
+
+    final, (quat, traction) = _compiled(run, d0)(d0)
+    quat, traction = np.asarray(quat), np.asarray(traction)
+    rel = np.degrees(np.abs(np.angle(np.exp(1j * (_yaw(quat[:, 0]) - _yaw(quat[:, 1]))))))
+    assert rel.max() < 22.0 and rel[-50:].min() > 16.0, rel.max()
+    assert np.all(np.isfinite(traction)) and np.abs(traction[-50:, 1]).max() > 0.1  # the still one is pulled
+
+
+def test_semirigid_centroid_follows_the_turrets():
+    """A semi-rigid tree has one free joint; the task's centroid comes from forward kinematics."""
+    from evojax_swarm.tasks.coordinated_motion import CoordinatedMotion
+
+    task = CoordinatedMotion(links="semirigid", pivot_range=20.0)
+    sw = task.swarm
+    assert not sw.roots_are_centroid and len(sw.root_qpos) == 1
+    qpos = sw.qpos_rest.copy()
+    pivots = [sw.model.joint(j).qposadr[0] for j in range(sw.model.njnt) if sw.model.joint(j).name.startswith("pivot")]
+    qpos[pivots] = np.radians([15.0, -20.0, 10.0])  # bent line
+    d = mujoco.MjData(sw.model)
+    d.qpos[:] = qpos
+    mujoco.mj_kinematics(sw.model, d)
+    want = d.xpos[sw.turret_body, :2].mean(axis=0)
+    got = np.asarray(jax.jit(task._centre)(jnp.asarray(qpos, jnp.float32)))
+    np.testing.assert_allclose(got, want, atol=1e-5)
+    assert np.linalg.norm(want - qpos[sw.root_qpos[0] : sw.root_qpos[0] + 2]) > 0.05  # the root is not the centroid
+    # 180 degrees is the free pivot of the first reproduction: free s-bots, connect equalities
+    free = CoordinatedMotion(links="semirigid", pivot_range=180.0).swarm
+    assert free.pivot_range is None and free.roots_are_centroid and free.model.neq == 3
 
 
 def test_rigid_links_prune_robot_robot_contacts():

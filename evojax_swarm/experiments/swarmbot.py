@@ -20,7 +20,11 @@ posteval,generalize,all}``):
     controllers, with the turret's rotational limit and the front inversion, 20
     trials of 25 s (250 cycles) in each condition: line 4, line 6, square 4, star 8,
     line 4 semi-rigid, square 4 + object, and line 4 without the limit (Fig. 10's
-    "no limit" bar). Per condition: average distance (cm), std, std. error, ratio
+    "no limit" bar). Semi-rigid links pivot on the gripping point by at most
+    ``SEMIRIGID_PIVOT_DEG`` (10 degrees) either way: the paper gives no angle, only a
+    "slightly opened" gripper and a 4% drop from the rigid line in simulation, which
+    10 degrees reproduces (``results/swarmbot/semirigid_sweep.jsonl``: 5 degrees reads
+    as rigid, the free pivot loses 28%). Per condition: average distance (cm), std, std. error, ratio
     with the theoretical maximum (the distance one s-bot covers at full speed in
     25 s: 184.5 cm), rotational equilibria, trials not coordinated, and the time to
     converge to one direction of motion.
@@ -52,6 +56,7 @@ import numpy as np
 
 from evojax_swarm import experiment as exp_lib
 from evojax_swarm.experiments import common
+from evojax_swarm.physics.mjx.formations import SEMIRIGID_PIVOT_DEG  # semi-rigid links (180: free pivot)
 from evojax_swarm.rollout import rollout
 
 Array = jax.Array
@@ -78,7 +83,8 @@ CONDITIONS: dict[str, dict] = {
     "line 6": {"formation": "line", "n_agents": 6, "links": "rigid", "rotation_limit": True},
     "square 4": {"formation": "square", "n_agents": 4, "links": "rigid", "rotation_limit": True},
     "star 8": {"formation": "star", "n_agents": 8, "links": "rigid", "rotation_limit": True},
-    "line 4, semi-rigid": {"formation": "line", "n_agents": 4, "links": "semirigid", "rotation_limit": True},
+    "line 4, semi-rigid": {"formation": "line", "n_agents": 4, "links": "semirigid", "rotation_limit": True,
+                           "pivot_range": SEMIRIGID_PIVOT_DEG},
     "square 4, + object": {"formation": "object", "n_agents": 4, "links": "rigid", "rotation_limit": True},
 }
 

@@ -22,8 +22,9 @@ coordinated motion in groups of physically connected robots", IEEE TSMC-B, §II:
 
 The generalization conditions of §IV are fields: ``formation`` (line, square, star,
 object), ``n_agents`` (line length; 4 for square and object, 8 for star), ``links``
-(rigid: one rigid body; weld: weld equalities; semirigid: pivoting links),
-``rotation_limit``; their trials last 250 cycles (25 s).
+(rigid: one rigid body; weld: weld equalities; semirigid: pivoting links, by at
+most ``pivot_range`` degrees, 180 for a free pivot), ``rotation_limit``; their trials
+last 250 cycles (25 s).
 """
 
 from __future__ import annotations
@@ -68,6 +69,7 @@ class CoordinatedMotion(EpisodeTask):
     n_steps: int = 150
     formation: str = "line"
     links: str = "rigid"
+    pivot_range: float | None = formations_lib.SEMIRIGID_PIVOT_DEG  # semirigid only; None or 180: free
     rotation_limit: bool = False
     inversion_angle: float = 175.0  # degrees: where the front inversion triggers (limit 180)
     rearm_margin: float = 10.0  # degrees
@@ -130,7 +132,7 @@ class CoordinatedMotion(EpisodeTask):
             shape = formations_lib.around_object(self.n_agents, self.object_radius, self.link_gap, geometry=g)
         else:
             shape = formations_lib.make_formation(self.formation, n, self.link_gap, g)
-        return formations_lib.build(shape, g, self.links, self.physics_dt)
+        return formations_lib.build(shape, g, self.links, self.physics_dt, pivot_range=self.pivot_range)
 
     @property
     def solver_options(self) -> stepping.SolverOptions:
@@ -149,8 +151,14 @@ class CoordinatedMotion(EpisodeTask):
     def _centre(self, qpos: Array) -> Array:
         # Every part of an s-bot is centred on the vertical through its turret, so the
         # mean of the turret centres (the free joints' positions) is the centroid of the
-        # s-bots; for a rigid swarm-bot it is the origin of its one body.
-        return jnp.mean(qpos[jnp.asarray(self.swarm.root_qpos)[:, None] + jnp.arange(2)], axis=0)
+        # s-bots; for a rigid swarm-bot it is the origin of its one body. A semi-rigid
+        # tree has one free joint: its turrets' positions come from forward kinematics.
+        sw = self.swarm
+        if sw.roots_are_centroid:
+            return jnp.mean(qpos[jnp.asarray(sw.root_qpos)[:, None] + jnp.arange(2)], axis=0)
+        mx = self.mjx_model
+        data = mjx.kinematics(mx, mjx.make_data(mx).replace(qpos=qpos))
+        return jnp.mean(data.xpos[jnp.asarray(sw.turret_body), :2], axis=0)
 
     def reset(self, key: Array) -> SwarmWorld:
         sw, mx = self.swarm, self.mjx_model

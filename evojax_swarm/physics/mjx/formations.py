@@ -17,9 +17,22 @@ the index tables the task needs (:class:`SwarmModel`). Links join turrets (the g
   removes the 6 constraint rows of every link, which is most of the MJX cost;
 - ``weld``: the same links as MuJoCo ``weld`` equalities between free s-bots (soft
   constraints; kept to check ``rigid`` against);
-- ``semirigid``: a ``connect`` (ball-and-socket) at the gripping point on the
-  perimeter of the gripped turret, so that linked s-bots pivot about it; turrets then
-  collide with each other (cylinder-cylinder contacts), which bounds the pivoting.
+- ``semirigid`` (§IV-E: a *slightly* open gripper, "partially free to move"): linked
+  s-bots pivot on the gripping point (the perimeter of the gripped turret) by at most
+  ``pivot_range`` degrees either way. The swarm-bot is a kinematic tree: one free
+  joint on a root (the s-bot at the centre of the link graph, or the object), and
+  every other turret hangs from the one it is linked to on a vertical hinge through
+  the gripping point, with the range as a MuJoCo joint limit (one inequality row per
+  link, active only at the stop; MJX: ``constraint._efc_limit_slide_hinge``). A link
+  that closes a loop (square, star) is a ``connect`` at its gripping point; its
+  angle is bounded by the loop's other, limited, pivots. The s-bots gripping an
+  object also slide vertically on it (as with ``rigid``, the object rests on the
+  floor under its own weight). Linked turrets are parent and child, so MuJoCo never
+  collides them; unlinked turrets collide where they can meet (loops, or ranges
+  beyond 60 degrees). ``pivot_range=None`` is the free pivot: free s-bots joined by
+  ``connect`` equalities (ball-and-socket), bounded only by turret-turret
+  cylinder contacts (the model of the first reproduction, 111 cm instead of 151 cm
+  in the line-4 generalization test).
 
 With rigid or welded links the turrets never touch, so robot-robot contacts are
 pruned entirely: the only contacts are the 4 sphere-plane contacts of each s-bot
@@ -61,6 +74,11 @@ __all__ = [
 ]
 
 LINKS = ("rigid", "weld", "semirigid")
+
+#: default pivot range (degrees either way) of a semi-rigid link: the paper gives no
+#: angle; 10 degrees reproduces its 4% loss from rigid to semi-rigid links in the
+#: line-4 test (benchmarks/results/swarmbot/semirigid_sweep.jsonl)
+SEMIRIGID_PIVOT_DEG = 10.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -149,19 +167,120 @@ def make_formation(name: str, n: int | None = None, gap: float = 0.02, geometry:
     raise KeyError(f"unknown formation {name!r} (known: {', '.join(FORMATIONS)})")
 
 
+def _grip_point(formation: Formation, g: SBotGeometry, a: int, b: int) -> np.ndarray:
+    """Where s-bot ``a`` grips ``b`` (an s-bot, or the object if ``b < 0``): xy on b's perimeter."""
+    pos = np.asarray(formation.positions, dtype=float)
+    centre_b = np.zeros(2) if b < 0 else pos[b]
+    radius_b = formation.object_radius if b < 0 else g.turret_radius
+    direction = centre_b - pos[a]
+    dist = float(np.linalg.norm(direction))
+    return pos[a] + direction / dist * (dist - radius_b)
+
+
+def _spanning_tree(formation: Formation):
+    """(root, {child: (parent, link)}, loop-closing links) of the link graph.
+
+    Nodes are the s-bots and ``-1`` (the object); the object is the root when there is
+    one, otherwise the s-bot of least eccentricity (the shallowest tree).
+    """
+    nodes = list(range(formation.n_robots)) + ([-1] if formation.has_object else [])
+    adjacent = {v: [] for v in nodes}
+    for link in formation.links:
+        a, b = link
+        adjacent[a].append((b, link))
+        adjacent[b].append((a, link))
+
+    def bfs(root):
+        parent, order = {root: None}, [root]
+        for v in order:
+            for w, link in adjacent[v]:
+                if w not in parent:
+                    parent[w] = (v, link)
+                    order.append(w)
+        return parent, order
+
+    if formation.has_object:
+        root = -1
+    else:
+        def eccentricity(v):
+            parent, order = bfs(v)
+            depth = {v: 0}
+            for w in order[1:]:
+                depth[w] = depth[parent[w][0]] + 1
+            return max(depth.values())
+
+        root = min(nodes, key=eccentricity)
+    parent, order = bfs(root)
+    if len(order) != len(nodes):
+        raise ValueError(f"formation {formation.name!r} is not connected")
+    tree_links = {p[1] for p in parent.values() if p is not None}
+    closing = [link for link in formation.links if link not in tree_links]
+    return root, {v: p for v, p in parent.items() if p is not None}, closing
+
+
+def _pivot_tree(formation, g, pivot_range, timeconst, object_geom, equalities) -> str:
+    """The semi-rigid swarm-bot as a kinematic tree with limited pivots (see module doc)."""
+    if not 0 < pivot_range < 180:
+        raise ValueError(f"pivot_range must be in (0, 180) degrees, or 180 or None (free), got {pivot_range}")
+    pos = np.asarray(formation.positions, dtype=float)
+    zt, h = g.turret_z, formation.object_half_height
+    root, parent, closing = _spanning_tree(formation)
+    children = {v: [] for v in list(range(formation.n_robots)) + [-1]}
+    for v, (p, _) in parent.items():
+        children[p].append(v)
+    # Unlinked turrets can only meet in a loop, or when pivots fold a line onto itself.
+    bits = BODY if (closing or pivot_range > 60) else 0
+    limit = f'limited="true" range="{-pivot_range:.6g} {pivot_range:.6g}" solreflimit="{timeconst:.6g} 1"'
+
+    def centre(v):
+        return np.zeros(2) if v < 0 else pos[v]
+
+    def body(v, p):
+        if p is None:
+            joints = f'<freejoint name="{"object" if v < 0 else f"root{v}"}"/>'
+            xyz = (*centre(v), h if v < 0 else zt)
+        else:
+            link = parent[v][1]
+            hinge = _grip_point(formation, g, *link) - centre(v)  # child frame
+            joints = f'<joint name="pivot{link[0]}_{link[1]}" type="hinge" axis="0 0 1" pos="{hinge[0]:.6g} {hinge[1]:.6g} 0" {limit}/>'
+            dz = 0.0
+            if -1 in link:  # the grippers slide vertically on the object: it rests on the floor
+                joints = f'<joint name="lift{max(link)}" type="slide" axis="0 0 1"/>' + joints
+                dz = (zt - h) if p < 0 else (h - zt)
+            xyz = (*(centre(v) - centre(p)), dz)
+        nested = "".join(body(c, v) for c in children[v])
+        if v < 0:
+            return f"""
+    <body name="object" pos="{xyz[0]:.6g} {xyz[1]:.6g} {xyz[2]:.6g}">
+      {joints}
+      {object_geom}{nested}
+    </body>"""
+        return sbot_xml(v, xyz, g, free=False, turret_contype=bits, turret_conaffinity=bits, joints=joints, children=nested)
+
+    for a, b in closing:
+        target = "object" if b < 0 else f"turret{b}"
+        anchor = _grip_point(formation, g, a, b) - pos[a]
+        equalities.append(f'    <connect body1="turret{a}" body2="{target}" anchor="{anchor[0]:.6g} {anchor[1]:.6g} 0"/>\n')
+    return body(root, None)
+
+
 def swarm_mjcf(
     formation: Formation,
     geometry: SBotGeometry = SBotGeometry(),
     links: str = "rigid",
     timestep: float = 0.01,
     contact_timeconst: float = 0.04,
+    pivot_range: float | None = SEMIRIGID_PIVOT_DEG,
 ) -> str:
     """The whole swarm-bot as one MJCF document (all s-bots facing +x at ``qpos0``).
 
     ``contact_timeconst`` is the contacts' ``solref`` time constant: MuJoCo's default
     0.02 s is only 2 steps of 10 ms, and the s-bots then hop on their wheels while
     dragged sideways (vertical speed up to 0.1 m/s, traction std 1.3 N in the pull
-    test); 0.04 s damps that out (0.006 m/s).
+    test); 0.04 s damps that out (0.006 m/s). The semi-rigid pivots' stops use it too.
+
+    ``pivot_range`` (``semirigid`` only): how far linked s-bots pivot on the gripping
+    point, degrees either way; ``None`` (or 180) for the free pivot (see the module doc).
     """
     if links not in LINKS:
         raise ValueError(f"links must be one of {LINKS}, got {links!r}")
@@ -197,6 +316,8 @@ def swarm_mjcf(
     <body name="swarmbot" pos="{centre[0]:.6g} {centre[1]:.6g} {zt:.6g}">
       <freejoint name="swarmbot"/>{''.join(parts)}
     </body>""")
+    elif links == "semirigid" and pivot_range is not None and pivot_range < 180:
+        bodies.append(_pivot_tree(formation, g, pivot_range, contact_timeconst, object_geom, equalities))
     else:
         bits = BODY if links == "semirigid" else 0
         for i in range(n):
@@ -212,11 +333,7 @@ def swarm_mjcf(
             if links == "weld":
                 equalities.append(f'    <weld body1="turret{a}" body2="{target}"/>\n')
                 continue
-            centre_b = np.zeros(2) if b < 0 else pos[b]
-            radius_b = formation.object_radius if b < 0 else g.turret_radius
-            direction = centre_b - pos[a]
-            dist = float(np.linalg.norm(direction))
-            anchor = direction / dist * (dist - radius_b)  # on the gripped perimeter, turret-a frame
+            anchor = _grip_point(formation, g, a, b) - pos[a]  # on the gripped perimeter, turret-a frame
             equalities.append(
                 f'    <connect body1="turret{a}" body2="{target}" anchor="{anchor[0]:.6g} {anchor[1]:.6g} 0"/>\n'
             )
@@ -249,9 +366,11 @@ class SwarmModel:
 
     Per s-bot arrays have length ``n_robots``; actuators are ``3 i + (0, 1, 2)`` =
     (left wheel, right wheel, turret), the traction sensor ``sensor_adr[i] + (0, 1, 2)``
-    (chassis frame: front, left, up). ``root_qpos`` are the free joints whose mean
-    ``xy`` is the centroid of the s-bots (the rigid body of a ``rigid`` swarm-bot,
-    otherwise every s-bot's turret).
+    (chassis frame: front, left, up). ``root_qpos`` are the free joints: the rigid
+    body of a ``rigid`` swarm-bot, the root of a semi-rigid tree (an s-bot or the
+    object), otherwise every s-bot's turret. Where ``roots_are_centroid``, their mean
+    ``xy`` is the centroid of the s-bots; otherwise (a semi-rigid tree) the centroid
+    is the mean of the turrets' ``xpos`` (forward kinematics of ``qpos``).
     """
 
     xml: str
@@ -259,7 +378,9 @@ class SwarmModel:
     formation: Formation
     geometry: SBotGeometry
     links: str
-    root_qpos: np.ndarray  # i32[k]: qpos address (xyz, quat) of the free joints of the s-bots
+    pivot_range: float | None  # semirigid: degrees either way (None: free pivot); else None
+    roots_are_centroid: bool
+    root_qpos: np.ndarray  # i32[k]: qpos address (xyz, quat) of the free joints
     turret_qpos: np.ndarray  # i32[n]: turret-chassis angle (turret relative to chassis)
     turret_dof: np.ndarray  # i32[n]
     chassis_body: np.ndarray  # i32[n]
@@ -281,9 +402,13 @@ def build(
     links: str = "rigid",
     timestep: float = 0.01,
     contact_timeconst: float = 0.04,
+    pivot_range: float | None = SEMIRIGID_PIVOT_DEG,
 ) -> SwarmModel:
     """Compile ``formation`` (cached: the same arguments give the same object)."""
-    xml = swarm_mjcf(formation, geometry, links, timestep, contact_timeconst)
+    if links != "semirigid" or (pivot_range is not None and pivot_range >= 180):
+        pivot_range = None  # only semi-rigid links pivot; 180 degrees is the free pivot
+    xml = swarm_mjcf(formation, geometry, links, timestep, contact_timeconst, pivot_range)
+    tree = links == "semirigid" and pivot_range is not None
     model = mujoco.MjModel.from_xml_string(xml)
     n = formation.n_robots
 
@@ -294,7 +419,13 @@ def build(
         return np.asarray(out, np.int32)
 
     J, B, S = mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_SITE
-    roots = ids(J, ["swarmbot"] if links == "rigid" else [f"root{i}" for i in range(n)])
+    if links == "rigid":
+        roots = ids(J, ["swarmbot"])
+    elif tree:
+        root = _spanning_tree(formation)[0]
+        roots = ids(J, ["object" if root < 0 else f"root{root}"])
+    else:
+        roots = ids(J, [f"root{i}" for i in range(n)])
     turret = ids(J, [f"turret{i}" for i in range(n)])
     sensor = ids(mujoco.mjtObj.mjOBJ_SENSOR, [f"traction{i}" for i in range(n)])
     # qpos0 has every wheel and caster exactly at contact distance 0, on the edge of
@@ -309,6 +440,8 @@ def build(
         formation=formation,
         geometry=geometry,
         links=links,
+        pivot_range=pivot_range,
+        roots_are_centroid=not tree,
         root_qpos=model.jnt_qposadr[roots].astype(np.int32),
         turret_qpos=model.jnt_qposadr[turret].astype(np.int32),
         turret_dof=model.jnt_dofadr[turret].astype(np.int32),

@@ -112,11 +112,16 @@ def sbot_xml(
     free: bool,
     turret_contype: int = 0,
     turret_conaffinity: int = 0,
+    joints: str = "",
+    children: str = "",
 ) -> str:
     """MJCF ``<body name="turret{i}">`` of s-bot ``i`` at ``pos`` (turret centre, parent frame).
 
     ``free``: a free joint on the turret (a stand-alone s-bot); without it the turret
-    is rigidly part of its parent body. Every s-bot faces +x at ``qpos0``.
+    is rigidly part of its parent body, or moves relative to it on ``joints`` (MJCF
+    joint elements, e.g. the limited pivot of a semi-rigid link). ``children``: MJCF
+    bodies nested in the turret (s-bots that hang from it). Every s-bot faces +x at
+    ``qpos0``.
     """
     g = geometry
     hx, hy, hz = g.chassis_half_size
@@ -125,7 +130,7 @@ def sbot_xml(
     limit = ""
     if g.rotation_limit is not None:
         limit = f' limited="true" range="{_v(-g.rotation_limit, g.rotation_limit)}"'
-    joint = f'<freejoint name="root{i}"/>' if free else ""
+    joint = f'<freejoint name="root{i}"/>' if free else joints
     wheel = (
         f'type="sphere" size="{_f(r)}" mass="{_f(g.wheel_mass)}" friction="{_f(g.friction)} 0.005 0.0001" '
         f'condim="3" contype="0" conaffinity="{GROUND}"'
@@ -152,7 +157,7 @@ def sbot_xml(
           <joint name="wheel_right{i}" type="hinge" axis="0 1 0" armature="{_f(g.armature)}"/>
           <geom name="wheel_right{i}" {wheel} rgba="0.1 0.1 0.1 1"/>
         </body>
-      </body>
+      </body>{children}
     </body>"""
 
 
