@@ -20,7 +20,10 @@ genome over 3 episodes, and writes into ``--out``: ``generations_<variant>.jsonl
 each chunk), ``post_<variant>.jsonl``, ``components_<variant>.png`` (Fig. 3) and
 ``tracks_<variant>.png`` (Fig. 5: the ants' paths in a post-evaluation episode of
 the best replication). ``--budget-s`` bounds the wall-clock time of the evolution
-(split between the variants; a variant stops after the chunk that would overrun)::
+(split between the variants; a variant stops after the chunk that would overrun).
+The trainer states are saved after every chunk (``state_<variant>.npz``): ``--resume``
+with the same arguments goes on from there, so the paper's 5e7-step budget can be
+spread over several device sessions::
 
     python benchmarks/mjx_ants.py speed --batches 1 16 64
     python benchmarks/mjx_ants.py reproduce --generations 50 --replications 8 --budget-s 900 --out results/ants
@@ -43,6 +46,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
+from evojax_swarm.io import checkpoint
 from evojax_swarm.physics.mjx import stepping
 from evojax_swarm.tasks.ant_aggregation import AntAggregation, plot_tracks, post_evaluate, torso_tracks
 
@@ -175,11 +179,25 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
     keys = jax.random.split(jax.random.key(exp.seed + 1000 * list(SCENARIOS).index(variant)), args.replications)
     states = trainer.init_many(keys)
     log_path = out_dir / f"generations_{variant}.jsonl"
-    log = open(log_path, "w")
+    state_path = out_dir / f"state_{variant}.npz"
     history: list[dict] = []
     eval_steps = np.zeros(args.replications)
+    done = 0
+    if args.resume and state_path.exists():
+        # Go on from the last saved chunk (e.g. a run cut off by a device session's end).
+        try:
+            states, meta = checkpoint.load(state_path, states)
+        except checkpoint.CheckpointError as e:
+            raise SystemExit(f"--resume: {e} (other --replications or scenario overrides?)") from None
+        done, eval_steps = int(meta["generation"]), np.asarray(meta["eval_steps"], float)
+        if log_path.exists():
+            history = [r for r in map(json.loads, log_path.read_text().splitlines()) if r["generation"] <= done]
+        print(f"[{variant}] resuming from generation {done} ({state_path})", flush=True)
+    log = open(log_path, "w")
+    for row in history:
+        log.write(json.dumps(row) + "\n")
     t_start = time.perf_counter()
-    done, compile_s, last = 0, None, 0.0
+    compile_s, last = None, 0.0
     while done < args.generations:
         if done and time.perf_counter() - t_start + last > budget_s:
             print(f"[{variant}] wall-clock budget {budget_s:.0f} s reached after {done} generations", flush=True)
@@ -202,6 +220,7 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
                 log.write(json.dumps(row) + "\n")
         log.flush()
         done += n
+        checkpoint.save(state_path, states, {"variant": variant, "generation": done, "eval_steps": eval_steps.tolist()})
         gen_rows = [h for h in history if h["generation"] == done]
         print(json.dumps({"variant": variant, "generation": done, "chunk_s": round(last, 2),
                           "elapsed_s": round(time.perf_counter() - t_start, 1),
@@ -293,6 +312,8 @@ def main(argv=None):
     r.add_argument("--variants", nargs="+", default=list(SCENARIOS), choices=list(SCENARIOS))
     r.add_argument("--budget-s", type=float, default=1e9, help="wall-clock budget of the evolutions, all variants")
     r.add_argument("--set", nargs="*", default=[], help="scenario overrides, e.g. task.n_steps=200")
+    r.add_argument("--resume", action="store_true",
+                   help="go on from state_<variant>.npz in --out (saved after every chunk), same arguments")
     r.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "mjx_ants"))
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0] not in ("speed", "reproduce", "-h", "--help"):

@@ -182,3 +182,30 @@ def test_one_generation_compiles_once_and_a_fall_freezes_the_world():
     xy = np.asarray(traj.xy)  # [n_steps, n, 2]: unchanged after the first step
     np.testing.assert_array_equal(xy[1:], np.broadcast_to(xy[0], xy[1:].shape))
     np.testing.assert_array_equal(np.asarray(traj.data.qpos[1:]), np.broadcast_to(traj.data.qpos[0], traj.data.qpos[1:].shape))
+
+
+def test_reproduce_saves_every_chunk_and_resumes(tmp_path):
+    """The benchmark's evolution goes on from its saved state instead of starting over."""
+    import importlib.util
+    import json
+    import pathlib
+
+    from evojax_swarm.io import checkpoint
+
+    path = pathlib.Path(__file__).resolve().parent.parent / "benchmarks" / "mjx_ants.py"
+    spec = importlib.util.spec_from_file_location("mjx_ants_bench", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    tiny = ["--replications", "1", "--chunk", "1", "--post-episodes", "1", "--variants", "paper", "--out",
+            str(tmp_path), "--set", "strategy.n_pairs=1", "task.n_steps=3", "task.n_substeps=1",
+            "task.control_dt=0.004125"]  # fmt: skip
+    log = tmp_path / "generations_paper.jsonl"
+    bench.main(["reproduce", "--generations", "1", *tiny])
+    first = json.loads(log.read_text())
+    assert checkpoint.read_meta(tmp_path / "state_paper.npz")["generation"] == 1
+    bench.main(["reproduce", "--generations", "2", "--resume", *tiny])
+    rows = [json.loads(x) for x in log.read_text().splitlines()]
+    assert [r["generation"] for r in rows] == [1, 2]
+    assert rows[0] == first  # kept, not rerun
+    assert rows[1]["eval_steps"] == 2 * first["eval_steps"]  # 3 steps x 2 episodes per generation, no falls
+    assert checkpoint.read_meta(tmp_path / "state_paper.npz")["generation"] == 2
