@@ -29,11 +29,12 @@ def main(argv=None) -> int:
     ap.add_argument("--gen-trials", type=int, default=20, help="trials per generalization condition")
     ap.add_argument("--conditions", nargs="*", default=None, help=f"subset of {list(swarmbot.CONDITIONS)}")
     ap.add_argument("--scenario", default="coordinated_motion")
+    ap.add_argument("--resume", action="store_true", help="evolve: go on from state.npz in --out (same arguments)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     args = ap.parse_args(argv)
     try:
         if args.step in ("evolve", "all"):
-            swarmbot.evolve(args.out, args.replications, args.scenario, args.set, args.budget_s)
+            swarmbot.evolve(args.out, args.replications, args.scenario, args.set, args.budget_s, resume=args.resume)
         if args.step in ("posteval", "all"):
             swarmbot.posteval(args.out, args.trials, args.scenario, args.set)
         if args.step in ("generalize", "all"):

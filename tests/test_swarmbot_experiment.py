@@ -75,3 +75,23 @@ def test_evolve_posteval_generalize_end_to_end(tmp_path):
     (rec,) = gen["records"]
     assert rec["condition"] == "line 4" and rec["n_trials"] == 2 and rec["avg_cm"] >= 0
     assert (tmp_path / "generalization.png").stat().st_size > 0
+    # resumed from state.npz: generation 3 follows, the first two are kept as they were
+    more = swarmbot.evolve(tmp_path, n_replications=2, overrides=[*small, "generations=3"], resume=True,
+                           progress=lambda s: None)  # fmt: skip
+    assert more["timing"]["generations"] == 3
+    again = [json.loads(x) for x in (tmp_path / "evolution.jsonl").read_text().splitlines()]
+    assert sorted(x["generation"] for x in again) == [1, 1, 2, 2, 3, 3]
+    old = {(x["replication"], x["generation"]): x["fitness_best"] for x in lines}
+    assert all(math.isclose(old[(x["replication"], x["generation"])], x["fitness_best"], rel_tol=1e-6)
+               for x in again if x["generation"] <= 2)  # fmt: skip
+
+
+def test_evolution_history_round_trips_through_its_jsonl(tmp_path):
+    history = {"generation": np.array([[1, 2, 3], [1, 2, 3]], np.int32),
+               "fitness_best": np.arange(6, dtype=np.float32).reshape(2, 3) / 7}  # fmt: skip
+    swarmbot._write_history(tmp_path / "evolution.jsonl", history)
+    back = swarmbot._read_history(tmp_path / "evolution.jsonl", 2, 2)
+    np.testing.assert_array_equal(back["generation"], history["generation"][:, :2])
+    np.testing.assert_allclose(back["fitness_best"], history["fitness_best"][:, :2], rtol=1e-7)
+    with pytest.raises(ValueError, match="expected 8"):
+        swarmbot._read_history(tmp_path / "evolution.jsonl", 2, 4)

@@ -56,6 +56,7 @@ import numpy as np
 
 from evojax_swarm import experiment as exp_lib
 from evojax_swarm.experiments import common
+from evojax_swarm.io import checkpoint
 from evojax_swarm.physics.mjx.formations import SEMIRIGID_PIVOT_DEG  # semi-rigid links (180: free pivot)
 from evojax_swarm.rollout import rollout
 
@@ -128,13 +129,15 @@ def evolve(
     overrides: Sequence[str] = (),
     budget_s: float | None = None,
     progress: Callable[[str], None] = print,
+    resume: bool = False,
 ) -> dict:
     """``n_replications`` evolutions run together; saved after every chunk of generations.
 
     Writes ``evolution.jsonl`` (one line per replication and generation),
-    ``evolution_timing.json``, ``best_genomes.npy`` [n_replications, dim] and
-    ``evolution.png``. ``budget_s`` stops after the chunk that crosses it (what ran
-    is kept and said).
+    ``evolution_timing.json``, ``best_genomes.npy`` [n_replications, dim],
+    ``state.npz`` (the trainer states) and ``evolution.png``. ``budget_s`` stops after
+    the chunk that crosses it (what ran is kept and said); ``resume`` goes on from
+    ``state.npz``, so an evolution can span several device sessions.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -145,6 +148,15 @@ def evolve(
     states = jax.block_until_ready(trainer.init_many(keys))
     pieces, chunk_times = [], []
     done = 0
+    state_path = out / "state.npz"
+    if resume and state_path.exists():
+        try:
+            states, meta = checkpoint.load(state_path, states)
+        except checkpoint.CheckpointError as e:
+            raise ValueError(f"resume: {e} (other --replications, scenario or overrides?)") from None
+        done = int(meta["generation"])
+        pieces = [_read_history(out / "evolution.jsonl", n_replications, done)]
+        progress(f"evolve: resuming from generation {done} ({state_path})")
     while done < n_gen:
         n = min(trainer.chunk, n_gen - done)
         t = time.perf_counter()
@@ -156,6 +168,7 @@ def evolve(
         best = np.asarray(states.strategy_state.best_theta)
         np.save(out / "best_genomes.npy", best)
         _write_history(out / "evolution.jsonl", history)
+        checkpoint.save(state_path, states, {"generation": done, "scenario": scenario})
         elapsed = time.perf_counter() - t0
         progress(
             f"evolve: generation {done}/{n_gen}, {n_replications} replications, best so far "
@@ -164,6 +177,9 @@ def evolve(
         if budget_s is not None and elapsed > budget_s and done < n_gen:
             progress(f"evolve: wall-clock budget {budget_s} s spent after {done} generations; stopping")
             break
+    if not chunk_times:
+        progress(f"evolve: all {n_gen} generations were already done ({state_path})")
+        return {"timing": None, "best_genomes": str(out / "best_genomes.npy")}
     # The first chunk compiles; the steady cost per generation comes from the others.
     steady = [(n, s) for n, s in chunk_times[1:]] or chunk_times
     per_gen = sum(s for _, s in steady) / sum(n for n, _ in steady)
@@ -185,6 +201,17 @@ def evolve(
     _plot_evolution(out / "evolution.png", history, n_replications, timing["device"], scenario)
     progress(f"evolve: {json.dumps(timing)}")
     return {"timing": timing, "best_genomes": str(out / "best_genomes.npy")}
+
+
+def _read_history(path: Path, n_rep: int, n_gen: int) -> dict:
+    """The first ``n_gen`` generations of ``evolution.jsonl`` as ``{metric: [n_rep, n_gen]}``."""
+    rows = [json.loads(line) for line in path.read_text().splitlines()]
+    rows = [r for r in rows if r["generation"] <= n_gen]
+    if len(rows) != n_rep * n_gen:
+        raise ValueError(f"resume: {path} has {len(rows)} rows up to generation {n_gen}, expected {n_rep * n_gen}")
+    rows.sort(key=lambda r: (r["replication"], r["generation"]))
+    keys = [k for k in rows[0] if k != "replication"]
+    return {k: np.asarray([r[k] for r in rows]).reshape(n_rep, n_gen) for k in keys}
 
 
 def _write_history(path: Path, history: dict) -> None:
