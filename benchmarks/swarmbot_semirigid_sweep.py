@@ -2,12 +2,12 @@
 
     python benchmarks/swarmbot_semirigid_sweep.py --ranges 5 10 15 20 30 45 90 180 --trials 20
 
-The best controller (``best_controller.npy`` beside this file), the generalization
+The best controller (``benchmarks/results/swarmbot/best_controller.npy``), the generalization
 condition "line 4, semi-rigid" of :mod:`evojax_swarm.experiments.swarmbot` (turret
 rotational limit and front inversion, 20 trials of 250 cycles = 25 s, the same trial
 keys as ``generalize``), with ``pivot_range`` set to each value (180: the free pivot,
 the model of the first reproduction). Writes ``semirigid_sweep.jsonl`` (one line per
-range) and ``semirigid_sweep.png`` beside this file.
+range) and ``semirigid_sweep.png`` into ``--out`` (default: that folder).
 """
 
 from __future__ import annotations
@@ -22,10 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from evojax_swarm.experiments import common, swarmbot
-
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+
+from evojax_swarm.experiments import common, swarmbot  # noqa: E402
+
 HERE = ROOT / "benchmarks" / "results" / "swarmbot"
 CONDITION = "line 4, semi-rigid"
 

@@ -54,12 +54,11 @@ def _stem(profile: str) -> str:
     return "morphobots_scaling" + ("" if profile == "default" else f"_{profile}")
 
 
-def _kept_records(out_dir, profile, cfg, progress) -> list[dict]:
+def _kept_records(out_dir, profile, cfg, physics, progress) -> list[dict]:
     """Records of earlier runs in ``out_dir`` with the same physics (and a curve)."""
     path = Path(out_dir) / f"{_stem(profile)}.jsonl"
     if not cfg.get("keep") or not path.exists():
         return []
-    physics = {k: cfg[k] for k in PHYSICS_KEYS}
     kept, skipped = [], set()
     for line in path.read_text().splitlines():
         r = _nan_for_null(json.loads(line))
@@ -88,7 +87,7 @@ def run(out_dir, profile: str = "default", overrides=(), progress=print) -> dict
     d_coef = run_and_tumble_diffusion(v0=cfg["v0"], tau_run=system["tau_run"], rot_diffusion=cfg["rot_diffusion"])
     seeds = cfg["seeds"]
     physics = {k: cfg[k] for k in PHYSICS_KEYS}
-    records = _kept_records(out_dir, profile, cfg, progress)
+    records = _kept_records(out_dir, profile, cfg, physics, progress)
     curves = {r["n_agents"]: _curve_of(records, r["n_agents"]) for r in records}
     paths = None
     for n in cfg["sizes"]:
