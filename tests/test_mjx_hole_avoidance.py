@@ -15,7 +15,7 @@ import pytest
 
 from evojax_swarm.experiment import apply_overrides, build, load_scenario
 from evojax_swarm.tasks import TASKS, make_task
-from evojax_swarm.tasks.hole_avoidance import HoleAvoidance, post_evaluate, zone_of
+from evojax_swarm.tasks.hole_avoidance import HoleAvoidance, floor_distance, post_evaluate, zone_of
 
 SPACING = 2 * 0.058 + 0.02  # turret centres of linked s-bots (formations.line)
 
@@ -118,21 +118,27 @@ def test_fall_detection_and_freezing(task, pose_data):
     end_over = pose_data(line_qpos(task, 0.31 - 1.5 * SPACING, 0.31))  # s-bot 3's centre over the hole
     centre_over = pose_data(line_qpos(task, 0.6, 0.6, chain_yaw=0.7))
     off_arena = pose_data(line_qpos(task, 1.4, 0.0, chain_yaw=0.1))  # s-bot 3 beyond x = 1.5
+    deep = pose_data(line_qpos(task, 0.37 - 1.5 * SPACING, 0.37))  # s-bot 3's centre 7 cm into the hole
     fallen = jax.jit(task.fallen)
-    assert [bool(fallen(d)) for d in (safe, end_over, centre_over, off_arena)] == [False, True, True, True]
-    assert [bool(centroid.fallen(d)) for d in (safe, end_over, centre_over)] == [False, False, True]
+    assert task.fall_rule == "body"
+    assert [bool(fallen(d)) for d in (safe, end_over, deep, centre_over, off_arena)] == [False, False, True, True, True]
+    sbot = HoleAvoidance(fall_rule="sbot")
+    assert [bool(sbot.fallen(d)) for d in (safe, end_over, deep, centre_over, off_arena)] == [False, True, True, True, True]
+    assert [bool(centroid.fallen(d)) for d in (safe, end_over, deep, centre_over)] == [False, False, False, True]
 
     advance = jax.jit(lambda w, d: task.advance(w, d, w.front, w.inversions, w.armed))
     world = e2_world(task, safe)
     world = advance(world, safe)
     assert bool(world.alive)
-    world = advance(world, end_over)
-    assert not bool(world.alive) and int(world.t) == task.e1_steps + 2
+    world = advance(world, end_over)  # partly suspended: not a fall
+    assert bool(world.alive)
+    world = advance(world, deep)
+    assert not bool(world.alive) and int(world.t) == task.e1_steps + 3
     frozen = advance(world, safe)  # after the fall the world keeps the pose it fell in
-    assert not bool(frozen.alive) and int(frozen.t) == task.e1_steps + 3
-    np.testing.assert_array_equal(np.asarray(frozen.data.qpos), np.asarray(end_over.qpos))
+    assert not bool(frozen.alive) and int(frozen.t) == task.e1_steps + 4
+    np.testing.assert_array_equal(np.asarray(frozen.data.qpos), np.asarray(deep.qpos))
     # In e1 there are no holes.
-    assert bool(advance(e2_world(task, safe, t=0), end_over).alive)
+    assert bool(advance(e2_world(task, safe, t=0), deep).alive)
 
 
 def test_switch_from_e1_to_e2(task, pose_data):
@@ -233,3 +239,13 @@ def test_post_evaluate_on_the_task():
     fit = np.asarray(fit)
     assert fit.shape == (8,) and np.all((fit >= 0) & (fit <= 1))
     np.testing.assert_allclose(fit, (np.asarray(comps["f_e1"]) + np.asarray(comps["f_e2"])) / 2, rtol=1e-5)
+
+
+def test_floor_distance():
+    d = jax.jit(lambda p: floor_distance(jnp.asarray(p, jnp.float32), 1.5, 0.6, 0.3))
+    assert float(d([0.0, 0.0])) == 0.0 and float(d([0.29, 0.5])) == 0.0  # floor, corridor
+    np.testing.assert_allclose(float(d([0.4, 0.5])), 0.1, atol=1e-6)  # in the (+, +) hole, 10 cm from its edge
+    np.testing.assert_allclose(float(d([-0.6, 0.65])), 0.25, atol=1e-6)  # near the (-, +) hole's centre
+    np.testing.assert_allclose(float(d([1.6, 0.0])), 0.1, atol=1e-6)  # beyond the border
+    np.testing.assert_allclose(float(d([1.8, -1.9])), 0.5, atol=1e-6)  # beyond a corner
+    assert float(floor_distance(jnp.array([0.6, 0.6]), 1.5, 0.6, 0.0)) == 0.0  # no holes

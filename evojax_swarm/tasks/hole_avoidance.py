@@ -60,16 +60,21 @@ What the paper fixes, and where it is here
 Where the paper is silent (our assumptions)
 -------------------------------------------
 - *What a fall is.* The floor here is MuJoCo's flat plane everywhere; holes exist
-  only geometrically. A swarm-bot has fallen as soon as the chassis centre of any
-  s-bot (``fall_rule="sbot"``) is over a hole or outside the arena: from then on at
-  least half of that s-bot's support would be in the air, which is where our flat
-  floor stops being the paper's world. ``fall_rule="centroid"`` (the swarm-bot's
-  centroid over a hole: the rigid chain tips) is the permissive alternative. A
-  wheel or caster over the edge with the chassis centre still on the ground is not
-  a fall (the paper's s-bots turn "even when partially suspended"), but our wheels
-  keep their traction there. Once fallen, the world is frozen (the physics state of
-  the fall is kept for the remaining steps: a masked fixed-length scan) and scoring
-  stops.
+  only geometrically. The paper's swarm-bot is not lost when one s-bot's centre
+  passes an edge: "rigid connections serve as support for those s-bots that are
+  suspended over the gap", an s-bot changes direction "even when partially
+  suspended", and of Fig. 3d it notes that no s-bot was "completely pushed out of the
+  arena". So by default (``fall_rule="body"``) the swarm-bot has fallen once an
+  s-bot is wholly beyond an edge (its chassis centre farther than the turret radius,
+  5.8 cm, from any floor) or the swarm-bot's centroid is over a hole or outside the
+  arena (the rigid chain tips). ``fall_rule="sbot"`` (any chassis centre over a
+  hole or outside) is the strict alternative: with the ground sensors 4.2 cm ahead of
+  the centre, it leaves a chain at 0.15 m/s about 3 cycles between the first reading
+  and the fall, and 10 replications x 90 generations on the H100 never evolved a
+  genome that survived e2 (best F_s = 0 throughout). ``fall_rule="centroid"`` alone is
+  the permissive one. Within the 5.8 cm band our wheels keep their traction over the
+  edge. Once fallen, the world is frozen (the physics state of the fall is kept for
+  the remaining steps: a masked fixed-length scan) and scoring stops.
 - *Zones visited by whom.* The paper: "the arena is virtually divided in 25 square
   zones of 60 cm side. The genotype is rewarded proportionally to the percentage
   of visited zones" (details in its ref. [11], not available). We count the zone of
@@ -111,9 +116,9 @@ from evojax_swarm.tasks.coordinated_motion import CoordinatedMotion
 
 Array = jax.Array
 
-__all__ = ["HoleAvoidance", "HoleWorld", "post_evaluate", "on_ground", "zone_of"]
+__all__ = ["HoleAvoidance", "HoleWorld", "post_evaluate", "on_ground", "floor_distance", "zone_of"]
 
-FALL_RULES = ("sbot", "centroid")
+FALL_RULES = ("body", "sbot", "centroid")
 
 
 @struct.dataclass
@@ -139,6 +144,19 @@ def on_ground(point: Array, arena_half: float, hole_offset: float, hole_half: fl
     inside = jnp.all(a <= arena_half)
     in_hole = jnp.all(jnp.abs(a - hole_offset) < hole_half)
     return inside & ~in_hole
+
+
+def floor_distance(point: Array, arena_half: float, hole_offset: float, hole_half: float) -> Array:
+    """f32[]: distance from ``point`` f32[2] to the nearest floor (0 on the floor).
+
+    Inside a hole, the distance to its nearest edge; outside the arena, the distance
+    to the arena square. The corridors are wider than any body, so the nearest floor
+    is never across a hole.
+    """
+    a = jnp.abs(point)
+    outside = jnp.linalg.norm(jnp.maximum(a - arena_half, 0.0))
+    into_hole = jnp.maximum(hole_half - jnp.max(jnp.abs(a - hole_offset)), 0.0)
+    return jnp.where(outside > 0, outside, into_hole)
 
 
 def zone_of(point: Array, arena_half: float, zone_size: float, n_side: int) -> tuple[Array, Array]:
@@ -184,7 +202,7 @@ class HoleAvoidance(CoordinatedMotion):
     ground_sensor_radius: float = 0.06  # m from the chassis centre
     ground_sensor_angles: tuple[float, ...] = (45.0, 135.0, 225.0, 315.0)  # degrees, chassis frame
     ground_noise: float = 0.05  # uniform, fraction of full scale
-    fall_rule: str = "sbot"
+    fall_rule: str = "body"
 
     def __post_init__(self):
         if self.e1_steps < 1 or self.e2_steps < 1:
@@ -270,10 +288,17 @@ class HoleAvoidance(CoordinatedMotion):
 
     def fallen(self, data: mjx.Data) -> Array:
         """bool[]: the swarm-bot has lost its floor (see ``fall_rule``)."""
+        centroid_off = ~self._on_ground(self._centre(data.qpos))
         if self.fall_rule == "centroid":
-            return ~self._on_ground(self._centre(data.qpos))
+            return centroid_off
         xy, _ = self.sbot_frames(data)
-        return ~jnp.all(jax.vmap(self._on_ground)(xy))
+        if self.fall_rule == "sbot":
+            return ~jnp.all(jax.vmap(self._on_ground)(xy))
+        # "body": an s-bot wholly beyond the edge (its turret disc over no floor), or the
+        # swarm-bot's centroid over a hole (the rigid chain tips).
+        half = self.arena_size / 2, self.hole_offset, self.hole_size / 2
+        gone = jax.vmap(lambda p: floor_distance(p, *half))(xy) > self.geometry.turret_radius
+        return jnp.any(gone) | centroid_off
 
     # -- the world ----------------------------------------------------------------
     def e2_pose(self, key: Array) -> Array:

@@ -62,9 +62,13 @@ steps; the dense path had it too, so the equivalence tests could not see it): se
 ``forces._pair_xy``. Against a float64 reference the grid forces now agree to
 2e-7 N.
 
-Not measured here: the H100 (no device). The changes aimed at it are the unrolled
-passes (no while loop), the dropped instead of contended scatters, no
-``bincount`` and the ``n``-sized data scatter; their effect there is unknown.
+On the H100 (one NVIDIA H100 80GB HBM3, jax 0.11.2, the same benchmark; before and
+after are runs of different days on the same card model, not one interleaved run),
+agent-steps/s before -> after these passes (unrolled, no while loop; dropped instead
+of contended scatters; no ``bincount``; the ``n``-sized data scatter): 1 x 512
+6.8e6 -> 9.9e6, 1 x 2048 2.5e7 -> 3.8e7, 1 x 8192 7.5e7 -> 1.4e8, 16 x 8192
+4.9e8 -> 7.1e8, 64 x 8192 5.4e8 -> 8.6e8 (1.4-1.9x). Files:
+``benchmarks/results/active2d_scaling_gpu_nvidia_h100_80gb_hbm3{,_after_fix}.jsonl``.
 """
 
 from __future__ import annotations
