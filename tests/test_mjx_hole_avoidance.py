@@ -249,3 +249,36 @@ def test_floor_distance():
     np.testing.assert_allclose(float(d([1.6, 0.0])), 0.1, atol=1e-6)  # beyond the border
     np.testing.assert_allclose(float(d([1.8, -1.9])), 0.5, atol=1e-6)  # beyond a corner
     assert float(floor_distance(jnp.array([0.6, 0.6]), 1.5, 0.6, 0.0)) == 0.0  # no holes
+
+
+def test_zones_visited_by_any_sbot(task, pose_data):
+    # The chain along x with its centre at x = 0.25: s-bots at x = 0.046, 0.182, 0.318, 0.454.
+    data = pose_data(line_qpos(task, 0.25, 0.0))
+    wide = HoleAvoidance(zone_rule="sbot")
+    for t, expected in ((task, [12]), (wide, [12, 13])):
+        world = e2_world(t, data)
+        score = jax.jit(t.score)(t.init_score(world), world, world, None)
+        assert np.flatnonzero(np.asarray(score["visited"])).tolist() == expected
+    with pytest.raises(ValueError, match="zone_rule"):
+        HoleAvoidance(zone_rule="wheel")
+
+
+def test_render_best_splits_the_sub_epochs(tmp_path, monkeypatch):
+    from evojax_swarm.io import replay
+
+    short = HoleAvoidance(e1_steps=3, e2_steps=4)
+    drawn = {}
+
+    def plot(recs, path, **kw):
+        drawn["recs"], drawn["titles"] = recs, kw["titles"]
+        return path
+
+    monkeypatch.setattr(replay, "plot_trajectories", plot)
+    theta = jnp.zeros(short.dim).at[-2:].set(5.0)
+    png, html = short.render_best(tmp_path, theta, jax.random.key(0), n_trials=2)
+    recs = drawn["recs"]
+    assert len(recs) == 4 and [r.n_frames for r in recs] == [3, 5, 3, 5]
+    assert [len(r.holes) for r in recs] == [0, 4, 0, 4] and "e2" in drawn["titles"][1]
+    # the e2 panel starts from the fresh e2 pose at the arena centre
+    np.testing.assert_allclose(recs[1].centre[0], 0.0, atol=1e-3)
+    assert html.exists() and html.stat().st_size > 1000

@@ -243,19 +243,22 @@ def _plot_evolution(path: Path, history: dict, n_rep: int, device: str, scenario
 
 
 # -- post-evaluation ----------------------------------------------------------------
-def post_evaluate(task, thetas: np.ndarray, n_trials: int = 100, seed: int = 1, batch: int | None = None) -> np.ndarray:
-    """Fitness f32[n_genomes, n_trials] of every genome over ``n_trials`` fresh trials (jitted)."""
+def post_evaluate(task, thetas: np.ndarray, n_trials: int = 100, seed: int = 1, batch: int | None = None):
+    """Fitness f32[n_genomes, n_trials] of every genome over ``n_trials`` fresh trials
+    (jitted), and the task's fitness components {name: f32[n_genomes, n_trials]}."""
     thetas = jnp.asarray(thetas, jnp.float32)
     keys = jax.random.split(jax.random.key(seed), n_trials)
 
-    @jax.jit
-    def run(ths):
-        one = lambda th: jax.vmap(lambda k: task.evaluate(k, th[None]).fitness[0])(keys)
-        return jax.vmap(one)(ths)
+    def trial(th, k):
+        ev = task.evaluate(k, th[None])
+        return ev.fitness[0], {name: v[0] for name, v in ev.components.items()}
 
+    run = jax.jit(jax.vmap(lambda th: jax.vmap(lambda k: trial(th, k))(keys)))
     batch = batch or thetas.shape[0]
-    out = [np.asarray(run(thetas[i : i + batch])) for i in range(0, thetas.shape[0], batch)]
-    return np.concatenate(out)
+    parts = [jax.device_get(run(thetas[i : i + batch])) for i in range(0, thetas.shape[0], batch)]
+    fitness = np.concatenate([f for f, _ in parts])
+    components = {name: np.concatenate([c[name] for _, c in parts]) for name in parts[0][1]}
+    return fitness, components
 
 
 def posteval(out_dir, n_trials: int = 100, scenario: str = "coordinated_motion", overrides=(), progress=print) -> dict:
@@ -265,16 +268,17 @@ def posteval(out_dir, n_trials: int = 100, scenario: str = "coordinated_motion",
     ex = load(scenario, overrides)
     t = time.perf_counter()
     batch = 3 if jax.default_backend() == "cpu" else None
-    fitness = post_evaluate(ex.task, thetas, n_trials, batch=batch)
+    fitness, components = post_evaluate(ex.task, thetas, n_trials, batch=batch)
     wall = time.perf_counter() - t
     means = fitness.mean(axis=1)
     records = [
         {"replication": i, "mean": float(means[i]), "std": float(fitness[i].std()), "min": float(fitness[i].min()),
-         "n_trials": n_trials, "device": common.device_label()}
+         "components": {name: float(c[i].mean()) for name, c in components.items()},
+         "n_trials": n_trials, "device": common.device_label(), "overrides": list(overrides)}
         for i in range(len(means))
     ]
-    rows = [[r["replication"], r["mean"], r["std"], r["min"]] for r in records]
-    table = common.markdown_table(["replication", "mean fitness", "std", "worst trial"], rows)
+    rows = [[r["replication"], r["mean"], r["std"], r["min"], *r["components"].values()] for r in records]
+    table = common.markdown_table(["replication", "mean fitness", "std", "worst trial", *components], rows)
     lo, hi, which = PAPER_POSTEVAL.get(Path(scenario).stem, (math.nan, math.nan, "no paper value"))
     notes = (
         f"{scenario}: {len(means)} best controllers, each over {n_trials} trials of {ex.task.n_steps} cycles: means in "

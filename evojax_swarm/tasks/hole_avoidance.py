@@ -77,13 +77,16 @@ Where the paper is silent (our assumptions)
   the remaining steps: a masked fixed-length scan) and scoring stops.
 - *Zones visited by whom.* The paper: "the arena is virtually divided in 25 square
   zones of 60 cm side. The genotype is rewarded proportionally to the percentage
-  of visited zones" (details in its ref. [11], not available). We count the zone of
-  the swarm-bot centroid at every control step of e2, the start zone included, and
-  divide by 25. The 4 hole zones cannot be visited without a fall, and at 0.15 m/s
-  for 20 s a swarm-bot covers 3 m, so F_x of a perfect walk is far below 1
-  (footnote 4 of the paper suggests its e2 maximum was reachable, so its
-  normalisation probably differed; Table 1's 0.58-0.69 cannot be compared
-  one-to-one).
+  of visited zones" (details in its ref. [11], not available). By default
+  (``zone_rule="centroid"``) we count the zone of the swarm-bot centroid at every
+  control step of e2, the start zone included, and divide by 25;
+  ``zone_rule="sbot"`` counts the zone of every s-bot's chassis centre (a chain
+  0.52 m long sweeps a band up to two zones wide). The 4 hole zones cannot be
+  visited without a fall, and at 0.15 m/s for 20 s a swarm-bot covers 3 m, so
+  F_x of a perfect walk is far below 1 (about 6 zones, 0.24, by the centroid).
+  Table 1's 0.58-0.69 with F_e1 near 0.85 needs F_x of 0.3-0.5, 8-12 zones: the
+  paper's count or normalisation must have differed, so Table 1 cannot be compared
+  one-to-one.
 - *e1 arena.* "a flat environment": unbounded flat ground, ground sensors read 1.
 - *Ground sensor noise* (5%, uniform) mirrors the traction sensor's; the paper
   gives none. Traction saturation and noise are the coordinated-motion ones.
@@ -119,6 +122,7 @@ Array = jax.Array
 __all__ = ["HoleAvoidance", "HoleWorld", "post_evaluate", "on_ground", "floor_distance", "zone_of"]
 
 FALL_RULES = ("body", "sbot", "centroid")
+ZONE_RULES = ("centroid", "sbot")
 
 
 @struct.dataclass
@@ -203,6 +207,7 @@ class HoleAvoidance(CoordinatedMotion):
     ground_sensor_angles: tuple[float, ...] = (45.0, 135.0, 225.0, 315.0)  # degrees, chassis frame
     ground_noise: float = 0.05  # uniform, fraction of full scale
     fall_rule: str = "body"
+    zone_rule: str = "centroid"  # who visits a zone: the swarm-bot's centroid, or any s-bot ("sbot")
 
     def __post_init__(self):
         if self.e1_steps < 1 or self.e2_steps < 1:
@@ -213,6 +218,8 @@ class HoleAvoidance(CoordinatedMotion):
             raise ValueError("ground_sensor_angles must name at least one sensor")
         if self.ground_sensor_radius < 0 or self.ground_noise < 0:
             raise ValueError("ground_sensor_radius and ground_noise must be >= 0")
+        if self.zone_rule not in ZONE_RULES:
+            raise ValueError(f"zone_rule must be one of {ZONE_RULES}, got {self.zone_rule!r}")
         if self.fall_rule not in FALL_RULES:
             raise ValueError(f"fall_rule must be one of {FALL_RULES}, got {self.fall_rule!r}")
         if self.arena_size <= 0 or self.zone_size <= 0:
@@ -388,9 +395,14 @@ class HoleAvoidance(CoordinatedMotion):
 
     def score(self, score, world: HoleWorld, new_world: HoleWorld, actions):
         n_side = int(round(self.arena_size / self.zone_size))
-        zone, inside = zone_of(self._centre(new_world.data.qpos), self.arena_size / 2, self.zone_size, n_side)
+        if self.zone_rule == "centroid":
+            points = self._centre(new_world.data.qpos)[None]
+        else:
+            points, _ = self.sbot_frames(new_world.data)
+        zones, inside = jax.vmap(lambda p: zone_of(p, self.arena_size / 2, self.zone_size, n_side))(points)
         counts = (new_world.t >= self.e1_steps) & new_world.alive & inside
-        return {"visited": score["visited"].at[zone].set(score["visited"][zone] | counts)}
+        hits = jnp.zeros(self.n_zones, jnp.int32).at[zones].max(counts.astype(jnp.int32)) > 0
+        return {"visited": score["visited"] | hits}
 
     def finalize(self, score, world: HoleWorld):
         f_e1 = jnp.minimum(world.e1_distance / self.max_distance, 1.0)
@@ -406,6 +418,38 @@ class HoleAvoidance(CoordinatedMotion):
             "f_e2": f_e2[None],
         }
         return fitness[None], components
+
+
+    # -- pictures -------------------------------------------------------------------
+    def render_best(self, out_dir, theta: Array, key: Array, n_trials: int = 3) -> list:
+        """Top views of ``n_trials`` epochs, sub-epochs apart (e1 on flat ground, e2 among
+        the holes), and a 3D HTML replay of the first epoch's e2."""
+        from pathlib import Path
+
+        from evojax_swarm.io import replay
+
+        out = Path(out_dir)
+        e1 = self.e1_steps  # frame e1 is the fresh e2 pose (the world is re-initialised)
+        panels, titles, first_e2 = [], [], None
+        for i, k in enumerate(jax.random.split(key, n_trials)):
+            rec = replay.record_trial(self, None, theta, k)
+            comp = rec.components
+            cut = lambda a, b, holes: dataclasses.replace(
+                rec, **{f: getattr(rec, f)[a:b] for f in REC_FRAMES}, holes=holes
+            )
+            panels += [cut(0, e1, ()), cut(e1, None, self.holes)]
+            first_e2 = panels[-1] if first_e2 is None else first_e2
+            titles += [
+                f"epoch {i + 1}, e1: F_e1 {comp['f_e1']:.2f}",
+                f"epoch {i + 1}, e2: {'survived' if comp['survival'] else 'fell'}, zones {comp['exploration'] * self.n_zones:.0f}",
+            ]
+        png = replay.plot_trajectories(panels, out / "trajectories.png", titles=titles, ncols=2)
+        html = replay.recording_html(first_e2, out / "replay.html", title=f"{type(self).__name__}: best controller, e2")
+        return [png, html]
+
+
+#: the per-frame fields of a :class:`~evojax_swarm.io.replay.Recording`
+REC_FRAMES = ("time", "qpos", "xpos", "xquat", "turret_pos", "chassis_pos", "chassis_yaw")
 
 
 @functools.lru_cache(maxsize=16)
