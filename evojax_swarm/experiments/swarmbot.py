@@ -224,6 +224,9 @@ def _write_history(path: Path, history: dict) -> None:
                 f.write(json.dumps(rec) + "\n")
 
 
+FITNESS_LABELS = {"coordinated_motion": "fitness (fraction of D_M)", "hole_avoidance": "fitness, (F_e1 + F_e2) / 2"}
+
+
 def _plot_evolution(path: Path, history: dict, n_rep: int, device: str, scenario: str = "coordinated_motion") -> None:
     fig, axes = common.figure(1, 6.0, 4.2)
     ax = axes[0]
@@ -234,7 +237,7 @@ def _plot_evolution(path: Path, history: dict, n_rep: int, device: str, scenario
         ax.plot(gens, m, color=colour, label=f"{name.split('_')[1]} of the population (mean of {n_rep} runs)")
         ax.fill_between(gens, v.min(axis=0), v.max(axis=0), color=colour, alpha=0.2)
     ax.set_xlabel("generation")
-    ax.set_ylabel("fitness (fraction of D_M)")
+    ax.set_ylabel(FITNESS_LABELS.get(Path(scenario).stem, "fitness"))
     ax.set_ylim(0, 1)
     ax.set_title(f"{scenario}, {history['generation'].shape[1]} generations ({device})", fontsize=9)
     ax.legend(fontsize=8, loc="lower right")
