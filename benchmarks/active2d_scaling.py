@@ -23,8 +23,11 @@ box of side ``sqrt(N pi R^2 / packing)``, started on a triangular lattice.
   only when a disc has moved half the skin) and checked for overflow afterwards
   (reallocated and rerun, outside jit, as jax-md prescribes). jax-md's system is
   passive (no self-propulsion, alignment or tumbles), so it does less work per
-  agent-step than active2d. jax-md is a benchmark-only extra: when it does not
-  import, one JSON line says ``skipped`` and why.
+  agent-step than active2d. jax-md is a benchmark-only extra (``pip install
+  '.[bench]'``): when it does not import, one JSON line says ``skipped`` and why. On
+  the H100 machine (jax 0.11.2) it did not: flax 0.12 needs
+  ``jax.experimental.hijax.HiPrimitive``, which jax 0.11.2 lacks; flax 0.11.2 has no
+  such reference.
 
 Peak memory: ``memory_stats()["peak_bytes_in_use"]`` on accelerators (process-wide
 peak so far), the process's max RSS on CPU (also cumulative), and XLA's own
