@@ -99,7 +99,9 @@ one compiled call and returns per-epoch fitness and components.
 Cost (2-core CPU shared with other jobs, load average 4-6): one generation of the
 scenario (100 genotypes x 5 epochs x 350 cycles x 10 physics steps = 1.75M
 env-steps) runs in 89 s (19.7k env-steps/s) after a first call of 154 s with the
-compilation; 100 generations are about 2.5 h on this CPU.
+compilation; 100 generations are about 2.5 h on this CPU. On one NVIDIA H100 80GB
+HBM3, 10 replications run together (``Trainer.run_many``) at 3.39 s per generation of
+all 10 (5.2M env-steps/s) after ~55 s of compilation: 10 x 100 in about 6.6 min.
 """
 
 from __future__ import annotations
