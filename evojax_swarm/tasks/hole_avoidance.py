@@ -70,8 +70,9 @@ Where the paper is silent (our assumptions)
   arena (the rigid chain tips). ``fall_rule="sbot"`` (any chassis centre over a
   hole or outside) is the strict alternative: with the ground sensors 4.2 cm ahead of
   the centre, it leaves a chain at 0.15 m/s about 3 cycles between the first reading
-  and the fall, and 10 replications x 90 generations on the H100 never evolved a
-  genome that survived e2 (best F_s = 0 throughout). ``fall_rule="centroid"`` alone is
+  and the fall: over 10 replications x 90 generations on the H100, each generation's
+  best genome survived 1.4 % of its e2 epochs in the last 10 generations (27 % under
+  ``"body"`` after 80). ``fall_rule="centroid"`` alone is
   the permissive one. Within the 5.8 cm band our wheels keep their traction over the
   edge. Once fallen, the world is frozen (the physics state of the fall is kept for
   the remaining steps: a masked fixed-length scan) and scoring stops.
@@ -305,8 +306,8 @@ class HoleAvoidance(CoordinatedMotion):
             return ~jnp.all(jax.vmap(self._on_ground)(xy))
         # "body": an s-bot wholly beyond the edge (its turret disc over no floor), or the
         # swarm-bot's centroid over a hole (the rigid chain tips).
-        half = self.arena_size / 2, self.hole_offset, self.hole_size / 2
-        gone = jax.vmap(lambda p: floor_distance(p, *half))(xy) > self.geometry.turret_radius
+        arena = self.arena_size / 2, self.hole_offset, self.hole_size / 2
+        gone = jax.vmap(lambda p: floor_distance(p, *arena))(xy) > self.geometry.turret_radius
         return jnp.any(gone) | centroid_off
 
     # -- the world ----------------------------------------------------------------
