@@ -280,11 +280,14 @@ def _plot_components(history: list[dict], path: Path, variant: str) -> None:
 
 
 def reproduce(args):
+    from evojax_swarm.io import xla_cache
+
+    cache = xla_cache.enable()  # a resumed run loads its compiled chunk (EVOJAX_SWARM_CACHE=0: off)
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
     summary = open(out_dir / "summary.jsonl", "a")
     emit({"bench": "mjx_ants_reproduce", "event": "start", "device": device_name(), "argv": sys.argv[1:],
-          "variants": args.variants}, summary)
+          "variants": args.variants, "xla_cache": str(cache) if cache else None}, summary)
     per_variant = args.budget_s / len(args.variants)
     for variant in args.variants:
         emit({"bench": "mjx_ants_reproduce", "device": device_name(),

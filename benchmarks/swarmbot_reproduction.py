@@ -7,7 +7,8 @@
 
 Each step writes JSON lines, a markdown table with the paper's numbers beside ours
 and a PNG under ``--out`` (see :mod:`evojax_swarm.experiments.swarmbot`);
-``--set key=value`` overrides the scenario (e.g. ``--set generations=20``).
+``--set key=value`` overrides the scenario (e.g. ``--set generations=20``). JAX's
+persistent compilation cache is on (:mod:`evojax_swarm.io.xla_cache`).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import sys
 
 from evojax_swarm.experiment import ConfigError
 from evojax_swarm.experiments import swarmbot
+from evojax_swarm.io import xla_cache
 
 
 def main(argv=None) -> int:
@@ -32,6 +34,7 @@ def main(argv=None) -> int:
     ap.add_argument("--resume", action="store_true", help="evolve: go on from state.npz in --out (same arguments)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     args = ap.parse_args(argv)
+    xla_cache.enable()  # a resumed evolution loads its compiled chunk (EVOJAX_SWARM_CACHE=0: off)
     try:
         if args.step in ("evolve", "all"):
             swarmbot.evolve(args.out, args.replications, args.scenario, args.set, args.budget_s, resume=args.resume)

@@ -33,7 +33,9 @@ def _fmt(x) -> str:
 
 def _cmd_run(args) -> int:
     from evojax_swarm import experiment
-    from evojax_swarm.io import checkpoint
+    from evojax_swarm.io import checkpoint, xla_cache
+
+    xla_cache.enable()  # before the first compile; EVOJAX_SWARM_CACHE=0 turns it off
 
     resume_ckpt = None
     if args.resume is not None:

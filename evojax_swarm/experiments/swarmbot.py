@@ -192,6 +192,7 @@ def evolve(
         "generations_planned": n_gen,
         "wall_s": time.perf_counter() - t0,
         "compile_s_estimate": compile_s,
+        "xla_cache": jax.config.jax_compilation_cache_dir or None,  # a warm cache shortens the first chunk
         "s_per_generation_all_replications": per_gen,
         "env_steps_per_s": env_steps * n_replications / per_gen,
         "projected_100_generations_s": compile_s + 100 * per_gen,
