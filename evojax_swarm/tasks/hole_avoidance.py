@@ -84,7 +84,8 @@ Where the paper is silent (our assumptions)
   ``zone_rule="sbot"`` counts the zone of every s-bot's chassis centre (a chain
   0.52 m long sweeps a band up to two zones wide). The 4 hole zones cannot be
   visited without a fall, and at 0.15 m/s for 20 s a swarm-bot covers 3 m, so
-  F_x of a perfect walk is far below 1 (about 6 zones, 0.24, by the centroid).
+  F_x of any walk is far below 1 (a straight one from the centre: 6 zones, 0.24,
+  by the centroid).
   Table 1's 0.58-0.69 with F_e1 near 0.85 needs F_x of 0.3-0.5, 8-12 zones: the
   paper's count or normalisation must have differed, so Table 1 cannot be compared
   one-to-one.
