@@ -77,6 +77,16 @@ class Recording:
         """f64[F, 2]: centroid of the turrets (the swarm-bot's centre of eq. 3)."""
         return self.turret_pos[:, :, :2].mean(axis=1)
 
+    def frames(self, start: int, stop: int | None = None, **changes) -> "Recording":
+        """Frames ``start:stop`` as a recording of their own (e.g. one sub-epoch), with
+        any other field replaced by ``changes`` (e.g. ``holes``)."""
+        cut = {f: getattr(self, f)[start:stop] for f in _PER_FRAME}
+        return dataclasses.replace(self, **cut, **changes)
+
+
+#: the fields of a :class:`Recording` that hold one entry per frame
+_PER_FRAME = ("time", "qpos", "xpos", "xquat", "turret_pos", "chassis_pos", "chassis_yaw")
+
 
 def _mj_model(task) -> mujoco.MjModel:
     model = getattr(task, "mj_model", None)

@@ -299,12 +299,12 @@ class HoleAvoidance(CoordinatedMotion):
 
     def fallen(self, data: mjx.Data) -> Array:
         """bool[]: the swarm-bot has lost its floor (see ``fall_rule``)."""
-        centroid_off = ~self._on_ground(self._centre(data.qpos))
-        if self.fall_rule == "centroid":
-            return centroid_off
         xy, _ = self.sbot_frames(data)
         if self.fall_rule == "sbot":
             return ~jnp.all(jax.vmap(self._on_ground)(xy))
+        centroid_off = ~self._on_ground(self._centre(data.qpos))
+        if self.fall_rule == "centroid":
+            return centroid_off
         # "body": an s-bot wholly beyond the edge (its turret disc over no floor), or the
         # swarm-bot's centroid over a hole (the rigid chain tips).
         arena = self.arena_size / 2, self.hole_offset, self.hole_size / 2
@@ -438,10 +438,7 @@ class HoleAvoidance(CoordinatedMotion):
         for i, k in enumerate(jax.random.split(key, n_trials)):
             rec = replay.record_trial(self, None, theta, k)
             comp = rec.components
-            cut = lambda a, b, holes: dataclasses.replace(
-                rec, **{f: getattr(rec, f)[a:b] for f in REC_FRAMES}, holes=holes
-            )
-            panels += [cut(0, e1, ()), cut(e1, None, self.holes)]
+            panels += [rec.frames(0, e1, holes=()), rec.frames(e1, holes=self.holes)]
             first_e2 = panels[-1] if first_e2 is None else first_e2
             titles += [
                 f"epoch {i + 1}, e1: F_e1 {comp['f_e1']:.2f}",
@@ -450,10 +447,6 @@ class HoleAvoidance(CoordinatedMotion):
         png = replay.plot_trajectories(panels, out / "trajectories.png", titles=titles, ncols=2)
         html = replay.recording_html(first_e2, out / "replay.html", title=f"{type(self).__name__}: best controller, e2")
         return [png, html]
-
-
-#: the per-frame fields of a :class:`~evojax_swarm.io.replay.Recording`
-REC_FRAMES = ("time", "qpos", "xpos", "xquat", "turret_pos", "chassis_pos", "chassis_yaw")
 
 
 @functools.lru_cache(maxsize=16)
