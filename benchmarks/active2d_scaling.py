@@ -25,9 +25,11 @@ box of side ``sqrt(N pi R^2 / packing)``, started on a triangular lattice.
   passive (no self-propulsion, alignment or tumbles), so it does less work per
   agent-step than active2d. jax-md is a benchmark-only extra (``pip install
   '.[bench]'``): when it does not import, one JSON line says ``skipped`` and why. On
-  the H100 machine (jax 0.11.2) it did not: flax 0.12 needs
-  ``jax.experimental.hijax.HiPrimitive``, which jax 0.11.2 lacks; flax 0.11.2 has no
-  such reference.
+  the H100 machine (jax 0.11.2) no released flax imports (flax 0.12 needs
+  ``jax.experimental.hijax.HiPrimitive``, renamed there; flax 0.11 needs
+  ``jax._src.core.mutable_array``, removed); jax-md imports flax only for its
+  neural-network potentials, so the benchmark then imports it with inert flax
+  stand-ins (``import_jax_md``) and says so in one JSON line.
 
 Peak memory: ``memory_stats()["peak_bytes_in_use"]`` on accelerators (process-wide
 peak so far), the process's max RSS on CPU (also cumulative), and XLA's own
@@ -43,6 +45,7 @@ import math
 import resource
 import sys
 import time
+import types
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -171,14 +174,61 @@ def bench_active2d(n, batch, neighbours, packing, rng, work, repeats):
             "xla_temp_bytes": tmp, "overflow": overflow, "finite": finite}  # fmt: skip
 
 
-def jax_md_available():
+def _flax_placeholder():
+    """Stand-ins for ``flax``, ``flax.nnx`` and ``flax.linen`` so that ``jax_md`` imports.
+
+    jax-md's ``energy`` and ``nn`` import flax for their neural-network potentials at module
+    level; the soft-disc Brownian system timed here never touches them. No released flax
+    imports on jax 0.11.2 (flax 0.12 wants ``jax.experimental.hijax.HiPrimitive``, renamed
+    ``HiPrim`` there; flax 0.11 wants ``jax._src.core.mutable_array``, removed). Every
+    attribute of the stand-ins is a class that can be subclassed and used as a decorator
+    (returning the function) but raises ImportError when instantiated, so any real use of a
+    flax model fails loudly instead of silently.
+    """
+
+    class Missing:
+        def __new__(cls, *args, **kwargs):
+            if len(args) == 1 and callable(args[0]) and not kwargs:
+                return args[0]  # used as a decorator (@nn.compact, ...)
+            raise ImportError("flax is unavailable with this jax; jax-md's neural-network potentials are off")
+
+        def __class_getitem__(cls, item):
+            return cls
+
+    mods = {}
+    for name in ("flax", "flax.nnx", "flax.linen"):
+        m = types.ModuleType(name)
+        m.__getattr__ = lambda attr: Missing
+        m.__path__ = []
+        mods[name] = m
+    mods["flax"].nnx, mods["flax"].linen = mods["flax.nnx"], mods["flax.linen"]
+    return mods
+
+
+def import_jax_md():
+    """Import jax-md; returns (None | why it is unavailable, note on how it was imported)."""
     try:
-        import jax_md  # noqa: F401
         from jax_md import energy, partition, simulate, space  # noqa: F401
 
-        return None
+        return None, "jax_md imported as is"
     except Exception as e:  # ImportError, or an API jax-md expects and this jax lacks
-        return f"jax_md not importable with jax {jax.__version__}: {type(e).__name__}: {e}"
+        first = f"{type(e).__name__}: {e}"
+    try:
+        import flax.nnx  # noqa: F401
+
+        flax_ok = True
+    except Exception:
+        flax_ok = False
+    if flax_ok:
+        return f"jax_md not importable with jax {jax.__version__}: {first}", None
+    for k in [k for k in sys.modules if k == "flax" or k.startswith(("flax.", "jax_md"))]:
+        del sys.modules[k]
+    sys.modules.update(_flax_placeholder())
+    try:
+        from jax_md import energy, partition, simulate, space  # noqa: F401, F811
+    except Exception as e:
+        return f"jax_md not importable with jax {jax.__version__}: {first}; then {type(e).__name__}: {e}", None
+    return None, f"flax does not import with jax {jax.__version__} ({first}); jax_md imported with flax stand-ins"
 
 
 def bench_jax_md(n, batch, packing, rng, work, repeats):
@@ -294,7 +344,9 @@ def main(argv=None) -> int:
     jsonl.write_text("")
     md_error = None if not args.no_jax_md and "jax-md" in args.impls else "disabled (--no-jax-md or --impls)"
     if md_error is None:
-        md_error = jax_md_available()
+        md_error, md_note = import_jax_md()
+        if md_note is not None:
+            emit({"impl": "jax-md-brownian", "import": md_note})
     if md_error is not None:
         emit({"impl": "jax-md-brownian", "skipped": md_error})
     mem = device_memory_bytes()
