@@ -233,12 +233,15 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
     # post-evaluation of each replication's best genome (Table 3: 3 episodes)
     best_theta, best_fit = jax.vmap(trainer.strategy.best)(states.strategy_state)
     post_rows = []
+    t0 = time.perf_counter()
+    fits, comps = jax.device_get(post_evaluate(task, None, best_theta, jax.random.key(10_000), args.post_episodes))
+    post_s = time.perf_counter() - t0  # every replication in one compiled call
     with open(out_dir / f"post_{variant}.jsonl", "w") as post:
         for r in range(args.replications):
-            fit, comp = post_evaluate(task, None, best_theta[r], jax.random.key(10_000 + r), args.post_episodes)
+            fit = fits[r]
             row = {"variant": variant, "replication": r, "generations": done, "best_during_evolution": float(best_fit[r]),
                    "post_fitness": np.asarray(fit).tolist(), "post_fitness_mean": float(np.mean(fit)),
-                   **{f"post_{k}": float(np.mean(v)) for k, v in comp.items()}}
+                   **{f"post_{k}": float(np.mean(v[r])) for k, v in comps.items()}}
             post_rows.append(row)
             emit(row, post)
     best_r = int(np.argmax([r["post_fitness_mean"] for r in post_rows]))
@@ -247,7 +250,7 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
     tracks = torso_tracks(task, best_theta[best_r], jax.random.key(20_000))
     plot_tracks({f"{variant}: replication {best_r}": tracks}, out_dir / f"tracks_{variant}.png", task)
     return {"variant": variant, "generations": done, "replications": args.replications, "train_s": round(train_s, 1),
-            "first_chunk_s": round(compile_s or 0.0, 1), "eval_steps_mean": float(eval_steps.mean()),
+            "first_chunk_s": round(compile_s or 0.0, 1), "post_eval_s": round(post_s, 1), "eval_steps_mean": float(eval_steps.mean()),
             "post_fitness_mean": float(np.mean([r["post_fitness_mean"] for r in post_rows])),
             "post_fitness_std": float(np.std([r["post_fitness_mean"] for r in post_rows])),
             **{f"post_{c}_mean": float(np.mean([r[f"post_{c}"] for r in post_rows])) for c in COMPONENTS + ("steps",)}}
