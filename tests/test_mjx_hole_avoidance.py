@@ -193,6 +193,15 @@ def test_zone_exploration_on_a_scripted_path(task):
     assert math.isclose(float(fitness[0]), (f_e1 + 4 / 25) / 2, rel_tol=1e-5)
     fitness, comps = task.finalize(score, dataclasses.replace(path[-1], e1_distance=jnp.float32(1.0)))
     assert float(comps["f_e2"][0]) == 0.0 and math.isclose(float(fitness[0]), f_e1 / 2, rel_tol=1e-5)
+    assert float(comps["zones"][0]) == 4.0
+    # zones_full: n zones are full marks, capped at 1
+    for n, expected in ((8, 4 / 8), (3, 1.0)):
+        capped = dataclasses.replace(task, zones_full=n)
+        _, comps = capped.finalize(score, last)
+        assert math.isclose(float(comps["exploration"][0]), expected, rel_tol=1e-6), n
+        assert float(comps["zones"][0]) == 4.0
+    with pytest.raises(ValueError, match="zones_full"):
+        HoleAvoidance(zones_full=-1)
 
 
 def test_post_evaluate_plumbing():

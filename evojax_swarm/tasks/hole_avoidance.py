@@ -88,7 +88,11 @@ Where the paper is silent (our assumptions)
   by the centroid).
   Table 1's 0.58-0.69 with F_e1 near 0.85 needs F_x of 0.3-0.5, 8-12 zones: the
   paper's count or normalisation must have differed, so Table 1 cannot be compared
-  one-to-one.
+  one-to-one. Its footnote 4 says the theoretical maximum is missed only through
+  e1's coordination phase, i.e. F_x = 1 was attainable: ``zones_full = n`` makes n
+  zones full marks (F_x = min(1, visited / n); 6 is what a 3 m path from the centre
+  along the corridors reaches by the centroid). The component ``zones`` is the raw
+  count, whatever the normalisation.
 - *e1 arena.* "a flat environment": unbounded flat ground, ground sensors read 1.
 - *Ground sensor noise* (5%, uniform) mirrors the traction sensor's; the paper
   gives none. Traction saturation and noise are the coordinated-motion ones.
@@ -212,6 +216,7 @@ class HoleAvoidance(CoordinatedMotion):
     ground_noise: float = 0.05  # uniform, fraction of full scale
     fall_rule: str = "body"
     zone_rule: str = "centroid"  # who visits a zone: the swarm-bot's centroid, or any s-bot ("sbot")
+    zones_full: int = 0  # zones worth F_x = 1 (F_x = min(1, visited / zones_full)); 0: all of them (25)
 
     def __post_init__(self):
         if self.e1_steps < 1 or self.e2_steps < 1:
@@ -224,6 +229,8 @@ class HoleAvoidance(CoordinatedMotion):
             raise ValueError("ground_sensor_radius and ground_noise must be >= 0")
         if self.zone_rule not in ZONE_RULES:
             raise ValueError(f"zone_rule must be one of {ZONE_RULES}, got {self.zone_rule!r}")
+        if self.zones_full < 0:
+            raise ValueError(f"zones_full must be >= 0 (0: every zone of the arena), got {self.zones_full}")
         if self.fall_rule not in FALL_RULES:
             raise ValueError(f"fall_rule must be one of {FALL_RULES}, got {self.fall_rule!r}")
         if self.arena_size <= 0 or self.zone_size <= 0:
@@ -411,7 +418,8 @@ class HoleAvoidance(CoordinatedMotion):
     def finalize(self, score, world: HoleWorld):
         f_e1 = jnp.minimum(world.e1_distance / self.max_distance, 1.0)
         survival = world.alive.astype(jnp.float32)
-        exploration = jnp.sum(score["visited"]).astype(jnp.float32) / self.n_zones
+        zones = jnp.sum(score["visited"]).astype(jnp.float32)
+        exploration = jnp.minimum(zones / (self.zones_full or self.n_zones), 1.0)
         f_e2 = survival * exploration
         fitness = (f_e1 + f_e2) / 2
         components = {
@@ -419,6 +427,7 @@ class HoleAvoidance(CoordinatedMotion):
             "f_e1": f_e1[None],
             "survival": survival[None],
             "exploration": exploration[None],
+            "zones": zones[None],
             "f_e2": f_e2[None],
         }
         return fitness[None], components
@@ -442,7 +451,7 @@ class HoleAvoidance(CoordinatedMotion):
             first_e2 = panels[-1] if first_e2 is None else first_e2
             titles += [
                 f"epoch {i + 1}, e1: F_e1 {comp['f_e1']:.2f}",
-                f"epoch {i + 1}, e2: {'survived' if comp['survival'] else 'fell'}, zones {comp['exploration'] * self.n_zones:.0f}",
+                f"epoch {i + 1}, e2: {'survived' if comp['survival'] else 'fell'}, zones {comp['zones']:.0f}",
             ]
         png = replay.plot_trajectories(panels, out / "trajectories.png", titles=titles, ncols=2)
         html = replay.recording_html(first_e2, out / "replay.html", title=f"{type(self).__name__}: best controller, e2")
