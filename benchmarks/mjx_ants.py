@@ -48,7 +48,8 @@ from mujoco import mjx
 
 from evojax_swarm.io import checkpoint
 from evojax_swarm.physics.mjx import stepping
-from evojax_swarm.tasks.ant_aggregation import AntAggregation, plot_tracks, post_evaluate, torso_tracks
+from evojax_swarm.tasks import post_evaluate
+from evojax_swarm.tasks.ant_aggregation import AntAggregation, plot_tracks, torso_tracks
 
 ROOT = Path(__file__).resolve().parent.parent
 CPU_BATCHES = (1, 16, 64, 256)
@@ -234,7 +235,7 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
     best_theta, best_fit = jax.vmap(trainer.strategy.best)(states.strategy_state)
     post_rows = []
     t0 = time.perf_counter()
-    fits, comps = jax.device_get(post_evaluate(task, None, best_theta, jax.random.key(10_000), args.post_episodes))
+    fits, comps = jax.device_get(post_evaluate(task, best_theta, jax.random.key(10_000), args.post_episodes))
     post_s = time.perf_counter() - t0  # every replication in one compiled call
     with open(out_dir / f"post_{variant}.jsonl", "w") as post:
         for r in range(args.replications):

@@ -15,7 +15,8 @@ import pytest
 
 from evojax_swarm.experiment import apply_overrides, build, load_scenario
 from evojax_swarm.tasks import TASKS, make_task
-from evojax_swarm.tasks.hole_avoidance import HoleAvoidance, floor_distance, post_evaluate, zone_of
+from evojax_swarm.tasks import post_evaluate
+from evojax_swarm.tasks.hole_avoidance import HoleAvoidance, floor_distance, zone_of
 
 SPACING = 2 * 0.058 + 0.02  # turret centres of linked s-bots (formations.line)
 
@@ -204,18 +205,6 @@ def test_zone_exploration_on_a_scripted_path(task):
         HoleAvoidance(zones_full=-1)
 
 
-def test_post_evaluate_plumbing():
-    sphere = make_task("sphere", dim=3, noise_std=1.0)
-    theta = jnp.array([1.0, 2.0, 0.0])
-    fit, comps = post_evaluate(sphere, theta, jax.random.key(0), n_epochs=64)
-    assert fit.shape == (64,) and comps["true"].shape == (64,) and np.std(np.asarray(fit)) > 0.5
-    np.testing.assert_allclose(np.asarray(comps["true"]), -5.0)
-    fit2, _ = post_evaluate(sphere, theta, jax.random.key(0), n_epochs=64, batch_size=16)
-    np.testing.assert_allclose(np.asarray(fit2), np.asarray(fit), rtol=1e-6)
-    with pytest.raises(ValueError, match="weights"):
-        post_evaluate(sphere, jnp.zeros(4), jax.random.key(0), n_epochs=2)
-
-
 SHORT = ["task.e1_steps=2", "task.e2_steps=3", "task.control_dt=0.01", "chunk=1"]
 
 
@@ -244,7 +233,7 @@ def test_one_generation_compiles_once():
 def test_post_evaluate_on_the_task():
     exp = build(apply_overrides(load_scenario("hole_avoidance"), SHORT))
     theta = jnp.zeros(exp.task.dim).at[-2:].set(5.0)  # both motors near full forward
-    fit, comps = post_evaluate(exp.task, theta, jax.random.key(0), n_epochs=8)
+    fit, comps = post_evaluate(exp.task, theta, jax.random.key(0), 8)
     fit = np.asarray(fit)
     assert fit.shape == (8,) and np.all((fit >= 0) & (fit <= 1))
     np.testing.assert_allclose(fit, (np.asarray(comps["f_e1"]) + np.asarray(comps["f_e2"])) / 2, rtol=1e-5)

@@ -5,10 +5,11 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from evojax_swarm import Trainer, experiment, make_strategy
 from evojax_swarm.rollout import EpisodeTask, rollout
-from evojax_swarm.tasks.base import TASKS, register_task
+from evojax_swarm.tasks.base import TASKS, make_task, post_evaluate, register_task
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,3 +95,24 @@ def test_scenario_builds_a_policy_and_resolves_it():
         assert "policy.n_inputs" in str(e)
     else:
         raise AssertionError("n_inputs is the task's to set")
+
+
+def test_post_evaluate_one_or_many_genomes_on_common_trials():
+    sphere = make_task("sphere", dim=3, noise_std=1.0)
+    thetas = jnp.array([[1.0, 2.0, 0.0], [0.0, 0.0, 1.0]])
+    key = jax.random.key(0)
+    fit, comps = post_evaluate(sphere, thetas, key, 64)
+    assert fit.shape == (2, 64) and comps["true"].shape == (2, 64) and np.all(np.std(np.asarray(fit), axis=1) > 0.5)
+    np.testing.assert_allclose(np.asarray(comps["true"]), [[-5.0] * 64, [-1.0] * 64])
+    one, _ = post_evaluate(sphere, thetas[1], key, 64)  # a single genome meets the same trials
+    assert one.shape == (64,)
+    np.testing.assert_allclose(np.asarray(one), np.asarray(fit[1]), rtol=1e-6, atol=1e-6)
+    # the noise is common to both genomes: fitness differences are the true ones
+    np.testing.assert_allclose(np.asarray(fit[0] - fit[1]), -4.0, rtol=1e-5)  # f32 sums of O(1) terms
+    batched, _ = post_evaluate(sphere, thetas, key, 64, batch_size=16)
+    np.testing.assert_allclose(np.asarray(batched), np.asarray(fit), rtol=1e-6, atol=1e-6)
+    for bad, match in ((dict(thetas=jnp.zeros(4)), "thetas must be"), (dict(n_trials=0), "n_trials"),
+                       (dict(batch_size=0), "batch_size")):  # fmt: skip
+        kw = dict(thetas=thetas, n_trials=2) | bad
+        with pytest.raises(ValueError, match=match):
+            post_evaluate(sphere, key=key, **kw)

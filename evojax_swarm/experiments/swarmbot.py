@@ -59,6 +59,7 @@ from evojax_swarm.experiments import common
 from evojax_swarm.io import checkpoint
 from evojax_swarm.physics.mjx.formations import SEMIRIGID_PIVOT_DEG  # semi-rigid links (180: free pivot)
 from evojax_swarm.rollout import rollout
+from evojax_swarm.tasks import post_evaluate
 
 Array = jax.Array
 
@@ -67,7 +68,6 @@ __all__ = [
     "PAPER_TABLES",
     "PAPER_POSTEVAL",
     "evolve",
-    "post_evaluate",
     "generalize",
     "trial_measures",
     "converged_time",
@@ -247,32 +247,14 @@ def _plot_evolution(path: Path, history: dict, n_rep: int, device: str, scenario
 
 
 # -- post-evaluation ----------------------------------------------------------------
-def post_evaluate(task, thetas: np.ndarray, n_trials: int = 100, seed: int = 1, batch: int | None = None):
-    """Fitness f32[n_genomes, n_trials] of every genome over ``n_trials`` fresh trials
-    (jitted), and the task's fitness components {name: f32[n_genomes, n_trials]}."""
-    thetas = jnp.asarray(thetas, jnp.float32)
-    keys = jax.random.split(jax.random.key(seed), n_trials)
-
-    def trial(th, k):
-        ev = task.evaluate(k, th[None])
-        return ev.fitness[0], {name: v[0] for name, v in ev.components.items()}
-
-    run = jax.jit(jax.vmap(lambda th: jax.vmap(lambda k: trial(th, k))(keys)))
-    batch = batch or thetas.shape[0]
-    parts = [jax.device_get(run(thetas[i : i + batch])) for i in range(0, thetas.shape[0], batch)]
-    fitness = np.concatenate([f for f, _ in parts])
-    components = {name: np.concatenate([c[name] for _, c in parts]) for name in parts[0][1]}
-    return fitness, components
-
-
 def posteval(out_dir, n_trials: int = 100, scenario: str = "coordinated_motion", overrides=(), progress=print) -> dict:
     """Post-evaluate ``best_genomes.npy`` of :func:`evolve`; write ``posteval.{jsonl,md,png}``."""
     out = Path(out_dir)
     thetas = np.load(out / "best_genomes.npy")
     ex = load(scenario, overrides)
     t = time.perf_counter()
-    batch = 3 if jax.default_backend() == "cpu" else None
-    fitness, components = post_evaluate(ex.task, thetas, n_trials, batch=batch)
+    batch = max(1, 300 // len(thetas)) if jax.default_backend() == "cpu" else None  # ~300 worlds at once on a CPU
+    fitness, components = jax.device_get(post_evaluate(ex.task, thetas, jax.random.key(1), n_trials, batch))
     wall = time.perf_counter() - t
     means = fitness.mean(axis=1)
     records = [

@@ -107,7 +107,7 @@ from evojax_swarm.tasks.base import register_task
 
 Array = jax.Array
 
-__all__ = ["AntAggregation", "AntWorld", "post_evaluate", "torso_tracks", "quat_to_rpy", "FITNESS_VARIANTS"]
+__all__ = ["AntAggregation", "AntWorld", "torso_tracks", "quat_to_rpy", "FITNESS_VARIANTS"]
 
 FITNESS_VARIANTS = ("paper", "cohesion")
 PROGRESS = ("displacement", "target")
@@ -345,40 +345,7 @@ def _mjx_model(swarm: ants_lib.AntSwarmModel, options: stepping.SolverOptions, b
         return stepping.put_model(swarm.model, options, backend)
 
 
-# -- post-evaluation and trajectories ------------------------------------------------
-_POST: dict = {}
-
-
-def post_evaluate(task: AntAggregation, policy, theta: Array, key: Array, n_episodes: int = 3):
-    """Post-evaluate a genome over ``n_episodes`` fresh episodes (the paper: 3). Jitted, cached.
-
-    ``theta``: f32[dim], or f32[R, dim] for R genomes at once (one compiled call; genome
-    r gets the episodes of ``jax.random.split(key, R)[r]``). ``policy`` replaces the
-    task's policy when it differs (``None``: the task's own). Returns
-    (fitness f32[(R,) n_episodes], components {name: f32[(R,) n_episodes]}).
-    """
-    if policy is not None and policy != task.policy:
-        task = dataclasses.replace(task, policy=policy)
-    theta = jnp.asarray(theta, jnp.float32)
-    if theta.ndim not in (1, 2) or theta.shape[-1] != task.dim:
-        raise ValueError(f"theta must be f32[{task.dim}] or f32[R, {task.dim}], got shape {theta.shape}")
-    fn = _POST.get((task, n_episodes, theta.ndim))
-    if fn is None:
-
-        def run(key, theta):
-            ev = jax.vmap(lambda k: task.evaluate(k, theta[None]))(jax.random.split(key, n_episodes))
-            return ev.fitness[:, 0], {k: v[:, 0] for k, v in ev.components.items()}
-
-        if theta.ndim == 2:
-            one = run
-
-            def run(key, thetas):
-                return jax.vmap(one)(jax.random.split(key, thetas.shape[0]), thetas)
-
-        fn = _POST[task, n_episodes, theta.ndim] = jax.jit(run)
-    return fn(key, theta)
-
-
+# -- trajectories ---------------------------------------------------------------
 def _record_every(n_steps: int, frames: int = 200) -> int:
     every = max(1, n_steps // frames)
     while n_steps % every:

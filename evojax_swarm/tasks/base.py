@@ -20,15 +20,17 @@ Robot tasks (reset/step/observe, DESIGN.md) are turned into evaluators by
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Any, Callable, ClassVar
 
 import jax
+import jax.numpy as jnp
 
 from evojax_swarm import struct
 
 Array = jax.Array
 
-__all__ = ["Evaluation", "Evaluator", "TASKS", "register_task", "make_task"]
+__all__ = ["Evaluation", "Evaluator", "TASKS", "register_task", "make_task", "post_evaluate"]
 
 
 @struct.dataclass
@@ -77,3 +79,46 @@ def make_task(name: str, **config: Any) -> Evaluator:
     except KeyError:
         raise KeyError(f"unknown task {name!r} (known: {', '.join(sorted(TASKS))})") from None
     return factory(**config)
+
+
+# -- post-evaluation ----------------------------------------------------------------
+def post_evaluate(evaluator: Evaluator, thetas, key: Array, n_trials: int, batch_size: int | None = None):
+    """Score genomes over ``n_trials`` fresh trials each, in one compiled call (cached).
+
+    The papers' post-evaluations (100 trials of the best swarm-bot controllers, 100
+    epochs of hole avoidance, 3 ant episodes). ``thetas``: f32[dim] (one genome) or
+    f32[R, dim]; every genome meets the same trials (trial i: ``jax.random.split(key,
+    n_trials)[i]``), so genomes compare on common random numbers. Trials run
+    ``batch_size`` at a time (``lax.map``; default all at once), each over all the
+    genomes (``vmap``): ``R * batch_size`` worlds live together. Homogeneous teams
+    only (``team_size == 1``). Returns ``(fitness f32[(R,) n_trials], {component:
+    f32[(R,) n_trials]})``.
+    """
+    if n_trials < 1:
+        raise ValueError(f"n_trials must be >= 1, got {n_trials}")
+    if batch_size is not None and batch_size < 1:
+        raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+    if evaluator.team_size != 1:
+        raise ValueError(f"post_evaluate scores single genomes; this task's teams have {evaluator.team_size}")
+    thetas = jnp.asarray(thetas, jnp.float32)
+    if thetas.ndim not in (1, 2) or thetas.shape[-1] != evaluator.dim:
+        raise ValueError(f"thetas must be f32[{evaluator.dim}] or f32[R, {evaluator.dim}] (the policy's weights), "
+                         f"got shape {thetas.shape}")  # fmt: skip
+    fitness, components = _post_evaluator(evaluator, n_trials, batch_size)(key, jnp.atleast_2d(thetas))
+    if thetas.ndim == 1:
+        return fitness[0], {name: v[0] for name, v in components.items()}
+    return fitness, components
+
+
+@functools.lru_cache(maxsize=32)
+def _post_evaluator(evaluator: Evaluator, n_trials: int, batch_size: int | None):
+    def trial(key, thetas):  # every genome, one trial
+        ev = jax.vmap(lambda theta: evaluator.evaluate(key, theta[None]))(thetas)
+        return ev.fitness[:, 0], {name: v[:, 0] for name, v in ev.components.items()}
+
+    def run(key, thetas):
+        keys = jax.random.split(key, n_trials)
+        fitness, components = jax.lax.map(lambda k: trial(k, thetas), keys, batch_size=batch_size)
+        return fitness.T, {name: v.T for name, v in components.items()}  # [R, n_trials]
+
+    return jax.jit(run)

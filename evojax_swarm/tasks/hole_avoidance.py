@@ -97,10 +97,9 @@ Where the paper is silent (our assumptions)
 - *Ground sensor noise* (5%, uniform) mirrors the traction sensor's; the paper
   gives none. Traction saturation and noise are the coordinated-motion ones.
 - *Epochs.* M = 5 epochs per genotype, stated by the paper; post-evaluation over
-  100 epochs with :func:`post_evaluate` (Table 1).
-
-``post_evaluate(task, theta, key, n_epochs)`` runs one genome over many epochs in
-one compiled call and returns per-epoch fitness and components.
+  100 epochs with :func:`evojax_swarm.tasks.post_evaluate` (Table 1), which runs
+  genomes over many epochs in one compiled call and returns per-epoch fitness and
+  components.
 
 Cost (2-core CPU shared with other jobs, load average 4-6): one generation of the
 scenario (100 genotypes x 5 epochs x 350 cycles x 10 physics steps = 1.75M
@@ -127,7 +126,7 @@ from evojax_swarm.tasks.coordinated_motion import CoordinatedMotion
 
 Array = jax.Array
 
-__all__ = ["HoleAvoidance", "HoleWorld", "post_evaluate", "on_ground", "floor_distance", "zone_of"]
+__all__ = ["HoleAvoidance", "HoleWorld", "on_ground", "floor_distance", "zone_of"]
 
 FALL_RULES = ("body", "sbot", "centroid")
 ZONE_RULES = ("centroid", "sbot")
@@ -456,28 +455,3 @@ class HoleAvoidance(CoordinatedMotion):
         png = replay.plot_trajectories(panels, out / "trajectories.png", titles=titles, ncols=2)
         html = replay.recording_html(first_e2, out / "replay.html", title=f"{type(self).__name__}: best controller, e2")
         return [png, html]
-
-
-@functools.lru_cache(maxsize=16)
-def _post_evaluator(task: HoleAvoidance, n_epochs: int, batch_size: int | None):
-    def run(key: Array, theta: Array):
-        keys = jax.random.split(key, n_epochs)
-        ev = jax.lax.map(lambda k: task.evaluate(k, theta[None]), keys, batch_size=batch_size)
-        return ev.fitness[:, 0], {name: v[:, 0] for name, v in ev.components.items()}
-
-    return jax.jit(run)
-
-
-def post_evaluate(task: HoleAvoidance, theta, key: Array, n_epochs: int = 100, batch_size: int | None = None):
-    """One genome over ``n_epochs`` epochs (Table 1: 100), one compiled call.
-
-    ``theta``: f32[dim], the decoded weights (``strategy.decode`` of a genotype, or
-    ``Trainer.best``). Epochs run ``batch_size`` at a time in parallel (``vmap``;
-    default all of them). Returns ``(fitness f32[n_epochs], {component: f32[n_epochs]})``.
-    """
-    if n_epochs < 1:
-        raise ValueError(f"n_epochs must be >= 1, got {n_epochs}")
-    theta = jnp.asarray(theta, jnp.float32).reshape(-1)
-    if theta.shape[0] != task.dim:
-        raise ValueError(f"theta has {theta.shape[0]} weights, the task's policy needs {task.dim}")
-    return _post_evaluator(task, n_epochs, n_epochs if batch_size is None else batch_size)(key, theta)
