@@ -1,6 +1,7 @@
 """The ``evojax-swarm`` command.
 
     evojax-swarm run [SCENARIO] [--set key=value ...] [--out DIR] [--resume RUN_DIR|CHECKPOINT]
+    evojax-swarm eval RUN_DIR [--trials 100] [--seed S] [--batch B] [--set key=value ...]
     evojax-swarm list
 
 A scenario is a path to a TOML file or the name of one in ``scenarios/``; with no
@@ -104,6 +105,63 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _cmd_eval(args) -> int:
+    """Post-evaluate a run's best genome over fresh trials; write eval.{jsonl,md} beside it."""
+    import json
+
+    import numpy as np
+
+    from evojax_swarm import experiment
+
+    run_dir = Path(args.run_dir)
+    config, genome = run_dir / "config.toml", run_dir / "best_genome.npy"
+    for path in (config, genome):
+        if not path.is_file():
+            raise _Exit(f"eval {run_dir}: {path} is missing (is it a finished run directory?)")
+    if args.trials < 1:
+        raise _Exit(f"--trials must be >= 1, got {args.trials}")
+    if args.batch is not None and args.batch < 1:
+        raise _Exit(f"--batch must be >= 1, got {args.batch}")
+    raw = experiment.apply_overrides(experiment.load_scenario(str(config)), args.set or [])
+    exp = experiment.build(raw)
+    try:
+        theta = np.load(genome)
+    except (OSError, ValueError) as e:
+        raise _Exit(f"eval {run_dir}: cannot read {genome}: {e}") from None
+    task = exp.task
+    if theta.shape != (task.dim,):
+        raise _Exit(f"eval {run_dir}: {genome} holds {theta.shape} weights, the task's policy needs ({task.dim},)")
+    if task.team_size != 1:
+        raise _Exit(f"eval: {exp.config['name']} evolves teams of {task.team_size}; eval scores one cloned genome")
+
+    import jax
+
+    from evojax_swarm.io import xla_cache
+    from evojax_swarm.tasks import post_evaluate
+
+    xla_cache.enable()
+    seed = exp.config["seed"] + 1 if args.seed is None else args.seed  # trials the evolution never saw
+    print(f"post-evaluating the best genome of {run_dir} over {args.trials} trials ...", file=sys.stderr)
+    t0 = time.perf_counter()
+    fitness, components = jax.device_get(post_evaluate(task, theta, jax.random.key(seed), args.trials, args.batch))
+    wall = time.perf_counter() - t0
+    with open(run_dir / "eval.jsonl", "w") as f:
+        for i in range(args.trials):
+            row = {"trial": i, "fitness": float(fitness[i]), **{k: float(v[i]) for k, v in components.items()}}
+            f.write(json.dumps(row) + "\n")
+    stats = {"fitness": fitness, **components}
+    lines = ["| quantity | mean | std | min | max |", "|---|---|---|---|---|"]
+    lines += [f"| {k} | {np.mean(v):.4g} | {np.std(v):.4g} | {np.min(v):.4g} | {np.max(v):.4g} |"
+              for k, v in stats.items()]  # fmt: skip
+    note = (f"{exp.config['name']}: best genome of {run_dir} over {args.trials} fresh trials (seed {seed}), "
+            f"{wall:.1f} s with compilation on {jax.devices()[0].platform}.")  # fmt: skip
+    (run_dir / "eval.md").write_text("\n".join(lines) + "\n\n" + note + "\n")
+    print("\n".join(lines))
+    print(note)
+    print(f"wrote {run_dir / 'eval.jsonl'} and {run_dir / 'eval.md'}")
+    return 0
+
+
 def _cmd_list(args) -> int:
     from evojax_swarm import POLICIES, STRATEGIES, TASKS
     from evojax_swarm.experiment import DEFAULT_SCENARIO, SCENARIO_DIR
@@ -135,6 +193,13 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--resume", metavar="RUN_DIR|CHECKPOINT", help="continue a run from its latest (or the given) checkpoint")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_cmd_run)
+    e = sub.add_parser("eval", help="post-evaluate a run's best genome over fresh trials")
+    e.add_argument("run_dir", help="a run directory written by `run`")
+    e.add_argument("--trials", type=int, default=100, help="fresh trials (default 100, as the papers)")
+    e.add_argument("--seed", type=int, default=None, help="seed of the trials (default: the run's seed + 1)")
+    e.add_argument("--batch", type=int, default=None, help="trials simulated at once (default: all)")
+    e.add_argument("--set", action="append", metavar="KEY=VALUE", help="evaluate under changed task settings")
+    e.set_defaults(func=_cmd_eval)
     ls = sub.add_parser("list", help="list scenarios, tasks, strategies and policies")
     ls.set_defaults(func=_cmd_list)
     return p

@@ -144,3 +144,23 @@ def test_list_names_everything(capsys):
     text = capsys.readouterr().out
     for word in ("noisy_rosenbrock", "ga", "pso", "openai_es", "sphere", "perceptron"):
         assert word in text
+
+
+def test_eval_post_evaluates_the_best_genome(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert _run(["noisy_rosenbrock", "--out", str(out), *SMALL]) == 0
+    assert cli.main(["eval", str(out), "--trials", "32", "--batch", "8"]) == 0
+    rows = [json.loads(x) for x in (out / "eval.jsonl").read_text().splitlines()]
+    assert [r["trial"] for r in rows] == list(range(32))
+    assert {"fitness", "true"} <= set(rows[0])
+    # noisy evaluations of one genome: the noise varies, the true value does not
+    true = json.loads((out / "best.json").read_text())["best_true_fitness"]
+    np.testing.assert_allclose([r["true"] for r in rows], true, rtol=1e-5)
+    assert np.std([r["fitness"] for r in rows]) > 0
+    assert "| fitness |" in (out / "eval.md").read_text()
+    # bad input: one line, exit code 2
+    capsys.readouterr()
+    assert cli.main(["eval", str(tmp_path / "nothing")]) == 2
+    assert "config.toml is missing" in capsys.readouterr().err
+    assert cli.main(["eval", str(out), "--trials", "0"]) == 2
+    assert "--trials" in capsys.readouterr().err
