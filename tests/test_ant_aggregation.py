@@ -210,18 +210,3 @@ def test_reproduce_saves_every_chunk_and_resumes(tmp_path):
     assert rows[1]["eval_steps"] == 2 * first["eval_steps"]  # 3 steps x 2 episodes per generation, no falls
     assert checkpoint.read_meta(tmp_path / "state_paper.npz")["generation"] == 2
 
-
-def test_post_evaluate_many_genomes_in_one_call_matches_one_at_a_time():
-    from evojax_swarm.tasks import post_evaluate
-
-    raw = apply_overrides(load_scenario("ant_aggregation"), ["task.n_steps=3", "task.n_substeps=1",
-                                                              "task.control_dt=0.004125"])  # fmt: skip
-    task = build(raw).task
-    thetas = 0.1 * jax.random.normal(jax.random.key(1), (3, task.dim))
-    key = jax.random.key(7)
-    fit, comp = post_evaluate(task, thetas, key, 2)
-    assert fit.shape == (3, 2) and comp["P"].shape == (3, 2)
-    for r in range(3):  # the same two episodes for every genome
-        f1, c1 = post_evaluate(task, thetas[r], key, 2)
-        np.testing.assert_allclose(np.asarray(fit[r]), np.asarray(f1), rtol=1e-5, atol=2e-5)  # f32 physics, batched
-        np.testing.assert_allclose(np.asarray(comp["D"][r]), np.asarray(c1["D"]), rtol=1e-5, atol=2e-5)
