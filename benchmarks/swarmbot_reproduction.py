@@ -33,13 +33,14 @@ def main(argv=None) -> int:
     ap.add_argument("--scenario", default="coordinated_motion")
     ap.add_argument("--resume", action="store_true", help="evolve: go on from state.npz in --out (same arguments)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--tag", default="", help="posteval: write posteval_<tag>.* (e.g. genomes rescored under --set)")
     args = ap.parse_args(argv)
     xla_cache.enable()  # a resumed evolution loads its compiled chunk (EVOJAX_SWARM_CACHE=0: off)
     try:
         if args.step in ("evolve", "all"):
             swarmbot.evolve(args.out, args.replications, args.scenario, args.set, args.budget_s, resume=args.resume)
         if args.step in ("posteval", "all"):
-            swarmbot.posteval(args.out, args.trials, args.scenario, args.set)
+            swarmbot.posteval(args.out, args.trials, args.scenario, args.set, tag=args.tag)
         if args.step in ("generalize", "all"):
             swarmbot.generalize(args.out, n_trials=args.gen_trials, conditions=args.conditions,
                                 scenario=args.scenario, overrides=args.set)

@@ -70,6 +70,11 @@ def test_evolve_posteval_generalize_end_to_end(tmp_path):
     assert best.shape == (2, 10) and np.isfinite(best).all()
     post = swarmbot.posteval(tmp_path, n_trials=2, overrides=small, progress=lambda s: None)
     assert post["means"].shape == (2,) and np.all((post["means"] >= 0) & (post["means"] <= 1.5))
+    controller = np.load(tmp_path / "best_controller.npy")
+    tagged = swarmbot.posteval(tmp_path, n_trials=2, overrides=small, progress=lambda s: None, tag="again 2")
+    assert (tmp_path / "posteval_again_2.md").is_file() and (tmp_path / "posteval_again_2_fitness.npy").is_file()
+    np.testing.assert_array_equal(np.load(tmp_path / "best_controller.npy"), controller)  # untouched
+    np.testing.assert_allclose(tagged["means"], post["means"], rtol=1e-6)  # the same trials
     gen = swarmbot.generalize(tmp_path, n_trials=2, n_steps=3, conditions=["line 4"], overrides=small,
                               progress=lambda s: None)
     (rec,) = gen["records"]

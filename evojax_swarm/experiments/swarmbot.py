@@ -46,6 +46,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 import time
 from pathlib import Path
 from typing import Callable, Sequence
@@ -247,8 +248,10 @@ def _plot_evolution(path: Path, history: dict, n_rep: int, device: str, scenario
 
 
 # -- post-evaluation ----------------------------------------------------------------
-def posteval(out_dir, n_trials: int = 100, scenario: str = "coordinated_motion", overrides=(), progress=print) -> dict:
-    """Post-evaluate ``best_genomes.npy`` of :func:`evolve`; write ``posteval.{jsonl,md,png}``."""
+def posteval(out_dir, n_trials: int = 100, scenario: str = "coordinated_motion", overrides=(), progress=print,
+             tag: str = "") -> dict:
+    """Post-evaluate ``best_genomes.npy`` of :func:`evolve`; write ``posteval.{jsonl,md,png}``
+    (``posteval_<tag>.*`` with a ``tag``, e.g. the genomes rescored under other overrides)."""
     out = Path(out_dir)
     thetas = np.load(out / "best_genomes.npy")
     ex = load(scenario, overrides)
@@ -280,10 +283,14 @@ def posteval(out_dir, n_trials: int = 100, scenario: str = "coordinated_motion",
     ax.set_ylim(0, 1)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    paths = common.write_results(out, "posteval", records, table, fig, notes)
-    np.save(out / "posteval_fitness.npy", fitness)
+    # a tagged post-evaluation (the same genomes rescored, say) writes posteval_<tag>.* and
+    # leaves the plain files and best_controller.npy as they are
+    stem = f"posteval_{re.sub(r'[^A-Za-z0-9]+', '_', tag)}" if tag else "posteval"
+    paths = common.write_results(out, stem, records, table, fig, notes)
+    np.save(out / f"{stem}_fitness.npy", fitness)
     best = int(np.argmax(means))
-    np.save(out / "best_controller.npy", thetas[best])
+    if not tag:
+        np.save(out / "best_controller.npy", thetas[best])
     progress(f"posteval: best controller is replication {best} ({means[best]:.3f})")
     return {"paths": paths, "means": means, "best": best}
 
