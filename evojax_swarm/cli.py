@@ -128,14 +128,9 @@ def _cmd_eval(args) -> int:
         theta = np.load(genome)
     except (OSError, ValueError) as e:
         raise _Exit(f"eval {run_dir}: cannot read {genome}: {e}") from None
-    task = exp.task
-    if theta.shape != (task.dim,):
-        raise _Exit(f"eval {run_dir}: {genome} holds {theta.shape} weights, the task's policy needs ({task.dim},)")
-    if task.team_size != 1:
-        raise _Exit(f"eval: {exp.config['name']} evolves teams of {task.team_size}; eval scores one cloned genome")
-
     import jax
 
+    from evojax_swarm.experiments.common import device_label, markdown_table
     from evojax_swarm.io import xla_cache
     from evojax_swarm.tasks import post_evaluate
 
@@ -143,20 +138,23 @@ def _cmd_eval(args) -> int:
     seed = exp.config["seed"] + 1 if args.seed is None else args.seed  # trials the evolution never saw
     print(f"post-evaluating the best genome of {run_dir} over {args.trials} trials ...", file=sys.stderr)
     t0 = time.perf_counter()
-    fitness, components = jax.device_get(post_evaluate(task, theta, jax.random.key(seed), args.trials, args.batch))
+    try:  # post_evaluate checks the genome against the task's policy and team size
+        result = post_evaluate(exp.task, theta, jax.random.key(seed), args.trials, args.batch)
+    except ValueError as e:
+        raise _Exit(f"eval {run_dir}: {genome}: {e}") from None
+    fitness, components = jax.device_get(result)
     wall = time.perf_counter() - t0
     with open(run_dir / "eval.jsonl", "w") as f:
         for i in range(args.trials):
             row = {"trial": i, "fitness": float(fitness[i]), **{k: float(v[i]) for k, v in components.items()}}
             f.write(json.dumps(row) + "\n")
-    stats = {"fitness": fitness, **components}
-    lines = ["| quantity | mean | std | min | max |", "|---|---|---|---|---|"]
-    lines += [f"| {k} | {np.mean(v):.4g} | {np.std(v):.4g} | {np.min(v):.4g} | {np.max(v):.4g} |"
-              for k, v in stats.items()]  # fmt: skip
+    table = markdown_table(["quantity", "mean", "std", "min", "max"],
+                           [[k, float(np.mean(v)), float(np.std(v)), float(np.min(v)), float(np.max(v))]
+                            for k, v in {"fitness": fitness, **components}.items()])  # fmt: skip
     note = (f"{exp.config['name']}: best genome of {run_dir} over {args.trials} fresh trials (seed {seed}), "
-            f"{wall:.1f} s with compilation on {jax.devices()[0].platform}.")  # fmt: skip
-    (run_dir / "eval.md").write_text("\n".join(lines) + "\n\n" + note + "\n")
-    print("\n".join(lines))
+            f"{wall:.1f} s with compilation on {device_label()}.")  # fmt: skip
+    (run_dir / "eval.md").write_text(table + "\n\n" + note + "\n")
+    print(table)
     print(note)
     print(f"wrote {run_dir / 'eval.jsonl'} and {run_dir / 'eval.md'}")
     return 0

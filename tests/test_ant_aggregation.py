@@ -209,4 +209,3 @@ def test_reproduce_saves_every_chunk_and_resumes(tmp_path):
     assert rows[0] == first  # kept, not rerun
     assert rows[1]["eval_steps"] == 2 * first["eval_steps"]  # 3 steps x 2 episodes per generation, no falls
     assert checkpoint.read_meta(tmp_path / "state_paper.npz")["generation"] == 2
-
