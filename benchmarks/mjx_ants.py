@@ -28,6 +28,11 @@ spread over several device sessions::
     python benchmarks/mjx_ants.py speed --batches 1 16 64
     python benchmarks/mjx_ants.py reproduce --generations 50 --replications 8 --budget-s 900 --out results/ants
     python benchmarks/mjx_ants.py reproduce --generations 2 --replications 2 --set task.n_steps=50 --out /tmp/ants
+
+``compare DIR [DIR ...] --out PREFIX`` puts the variants found in those directories
+side by side from the files alone: ``PREFIX_components.png`` (best-of-generation
+components against evaluation steps), ``PREFIX_tracks.png`` (each variant's
+``tracks_<variant>.npz``) and ``PREFIX.md`` (post-evaluation means).
 """
 
 from __future__ import annotations
@@ -54,6 +59,7 @@ from evojax_swarm.tasks.ant_aggregation import AntAggregation, plot_tracks, tors
 ROOT = Path(__file__).resolve().parent.parent
 CPU_BATCHES = (1, 16, 64, 256)
 GPU_BATCHES = (1, 64, 256, 1024, 4096)
+TRACKS_SEED = 20_000  # the post-evaluation episode drawn in tracks_<variant>.png
 SCENARIOS = {"paper": "ant_aggregation", "cohesion": "ant_aggregation_variant"}
 COMPONENTS = ("F", "P", "D", "D_wide", "S", "J")
 
@@ -248,7 +254,8 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
     best_r = int(np.argmax([r["post_fitness_mean"] for r in post_rows]))
     np.save(out_dir / f"best_genome_{variant}.npy", np.asarray(best_theta[best_r]))
     _plot_components(history, out_dir / f"components_{variant}.png", variant)
-    tracks = torso_tracks(task, best_theta[best_r], jax.random.key(20_000))
+    tracks = torso_tracks(task, best_theta[best_r], jax.random.key(TRACKS_SEED))
+    np.savez(out_dir / f"tracks_{variant}.npz", xy=tracks[0], alive=tracks[1], replication=best_r)
     plot_tracks({f"{variant}: replication {best_r}": tracks}, out_dir / f"tracks_{variant}.png", task)
     return {"variant": variant, "generations": done, "replications": args.replications, "train_s": round(train_s, 1),
             "first_chunk_s": round(compile_s or 0.0, 1), "post_eval_s": round(post_s, 1), "eval_steps_mean": float(eval_steps.mean()),
@@ -281,6 +288,82 @@ def _plot_components(history: list[dict], path: Path, variant: str) -> None:
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def _variant_files(dirs: list[str]) -> dict:
+    """``{variant: directory}`` for every ``generations_<variant>.jsonl`` in ``dirs``."""
+    found = {}
+    for d in map(Path, dirs):
+        if not d.is_dir():
+            raise SystemExit(f"compare: no directory {d}")
+        for v in SCENARIOS:
+            if (d / f"generations_{v}.jsonl").exists():
+                if v in found:
+                    raise SystemExit(f"compare: variant {v!r} in both {found[v]} and {d}")
+                found[v] = d
+    if not found:
+        raise SystemExit(f"compare: no generations_<variant>.jsonl in {', '.join(dirs)}")
+    return found
+
+
+def compare(args):
+    """Both fitness variants side by side, from the files ``reproduce`` wrote: components
+    against evaluation steps (Fig. 3), the best replication's paths (Fig. 5), and a table."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from evojax_swarm import experiment
+    from evojax_swarm.experiments.common import markdown_table
+
+    found = _variant_files(args.dirs)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(1, len(COMPONENTS), figsize=(3.4 * len(COMPONENTS), 3.2), dpi=110)
+    rows, runs, task = [], {}, None
+    for (v, d), color in zip(found.items(), ("tab:red", "tab:blue", "tab:green")):
+        hist = [json.loads(x) for x in (d / f"generations_{v}.jsonl").read_text().splitlines()]
+        gens = sorted({h["generation"] for h in hist})
+        reps = sorted({h["replication"] for h in hist})
+        steps = np.zeros((len(reps), len(gens)))
+        for h in hist:
+            steps[reps.index(h["replication"]), gens.index(h["generation"])] = h["eval_steps"]
+        for ax, c in zip(axes, COMPONENTS):
+            table = np.full((len(reps), len(gens)), np.nan)
+            for h in hist:
+                table[reps.index(h["replication"]), gens.index(h["generation"])] = h[f"best/{c}"]
+            ax.plot(steps.mean(0), np.nanmean(table, 0), color=color, label=f"{v} ({len(reps)} repl.)")
+            ax.set_title(f"{c} (best of generation)", fontsize=9)
+            ax.set_xlabel("evaluation steps")
+            ax.grid(alpha=0.3)
+        post = [json.loads(x) for x in (d / f"post_{v}.jsonl").read_text().splitlines()] if (
+            d / f"post_{v}.jsonl").exists() else []
+        rows.append([v, len(reps), gens[-1], float(steps[:, -1].mean())]
+                    + [float(np.mean([p[f"post_{c}"] for p in post])) if post else float("nan")
+                       for c in COMPONENTS + ("steps",)])
+        task = experiment.build(experiment.load_scenario(SCENARIOS[v])).task
+        tracks_path = d / f"tracks_{v}.npz"
+        if tracks_path.exists():
+            z = np.load(tracks_path)
+            runs[f"{v}: replication {int(z['replication'])}"] = (z["xy"], z["alive"])
+        elif (d / f"best_genome_{v}.npy").exists():  # written before the tracks were kept
+            print(f"compare: {tracks_path.name} missing; one episode of best_genome_{v}.npy (scenario defaults)")
+            runs[f"{v}: best replication"] = torso_tracks(task, np.load(d / f"best_genome_{v}.npy"),
+                                                          jax.random.key(TRACKS_SEED))
+    axes[0].legend(fontsize=7)
+    fig.suptitle("fitness components of both fitness variants (mean over replications)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(f"{out}_components.png")
+    plt.close(fig)
+    if runs:
+        plot_tracks(runs, f"{out}_tracks.png", task)
+    header = ["variant", "replications", "generations", "evaluation steps"] + [
+        f"post {c}" for c in COMPONENTS + ("steps",)]
+    table = markdown_table(header, rows)
+    Path(f"{out}.md").write_text(
+        f"Post-evaluation means over replications ({args.dirs}); per-ant sums over an episode.\n\n{table}\n")
+    print(table)
 
 
 def reproduce(args):
@@ -322,11 +405,15 @@ def main(argv=None):
     r.add_argument("--resume", action="store_true",
                    help="go on from state_<variant>.npz in --out (saved after every chunk), same arguments")
     r.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "mjx_ants"))
+    c = sub.add_parser("compare", help="both variants side by side from reproduce's files")
+    c.add_argument("dirs", nargs="+", help="reproduce --out directories (one per variant, or one with both)")
+    c.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "mjx_ants" / "compare"),
+                   help="prefix of <out>_components.png, <out>_tracks.png and <out>.md")
     argv = sys.argv[1:] if argv is None else argv
-    if not argv or argv[0] not in ("speed", "reproduce", "-h", "--help"):
+    if not argv or argv[0] not in ("speed", "reproduce", "compare", "-h", "--help"):
         argv = ["speed"] + list(argv)
     args = p.parse_args(argv)
-    (speed if args.command == "speed" else reproduce)(args)
+    {"speed": speed, "reproduce": reproduce, "compare": compare}[args.command](args)
 
 
 if __name__ == "__main__":

@@ -209,3 +209,12 @@ def test_reproduce_saves_every_chunk_and_resumes(tmp_path):
     assert rows[0] == first  # kept, not rerun
     assert rows[1]["eval_steps"] == 2 * first["eval_steps"]  # 3 steps x 2 episodes per generation, no falls
     assert checkpoint.read_meta(tmp_path / "state_paper.npz")["generation"] == 2
+    # compare reads only the files: the table carries the post-evaluation, the tracks their episode
+    bench.main(["compare", str(tmp_path), "--out", str(tmp_path / "cmp")])
+    post = json.loads((tmp_path / "post_paper.jsonl").read_text())
+    table = (tmp_path / "cmp.md").read_text()
+    assert f"| paper | 1 | 2 | {2 * first['eval_steps']} |" in table
+    assert f"{post['post_P']:.3g}" in table
+    assert (tmp_path / "cmp_components.png").stat().st_size > 0 and (tmp_path / "cmp_tracks.png").stat().st_size > 0
+    with pytest.raises(SystemExit, match="no directory"):
+        bench.main(["compare", str(tmp_path / "cmp_missing_dir_is_an_error")])
