@@ -256,12 +256,22 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
     _plot_components(history, out_dir / f"components_{variant}.png", variant)
     tracks = torso_tracks(task, best_theta[best_r], jax.random.key(TRACKS_SEED))
     np.savez(out_dir / f"tracks_{variant}.npz", xy=tracks[0], alive=tracks[1], replication=best_r)
-    plot_tracks({f"{variant}: replication {best_r}": tracks}, out_dir / f"tracks_{variant}.png", task)
+    plot_tracks({f"{variant}: replication {best_r}": tracks}, out_dir / f"tracks_{variant}.png")
     return {"variant": variant, "generations": done, "replications": args.replications, "train_s": round(train_s, 1),
             "first_chunk_s": round(compile_s or 0.0, 1), "post_eval_s": round(post_s, 1), "eval_steps_mean": float(eval_steps.mean()),
             "post_fitness_mean": float(np.mean([r["post_fitness_mean"] for r in post_rows])),
             "post_fitness_std": float(np.std([r["post_fitness_mean"] for r in post_rows])),
             **{f"post_{c}_mean": float(np.mean([r[f"post_{c}"] for r in post_rows])) for c in COMPONENTS + ("steps",)}}
+
+
+def _by_replication(history: list[dict], key: str):
+    """``(generations, f32[replications, generations])`` of one logged quantity."""
+    gens = sorted({h["generation"] for h in history})
+    reps = sorted({h["replication"] for h in history})
+    table = np.full((len(reps), len(gens)), np.nan)
+    for h in history:
+        table[reps.index(h["replication"]), gens.index(h["generation"])] = h[key]
+    return gens, table
 
 
 def _plot_components(history: list[dict], path: Path, variant: str) -> None:
@@ -270,14 +280,11 @@ def _plot_components(history: list[dict], path: Path, variant: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    gens = sorted({h["generation"] for h in history})
     reps = sorted({h["replication"] for h in history})
     fig, axes = plt.subplots(1, len(COMPONENTS), figsize=(3.4 * len(COMPONENTS), 3.2), dpi=110)
     for ax, c in zip(axes, COMPONENTS):
         for which, color in (("best", "tab:red"), ("mean", "tab:blue")):
-            table = np.full((len(reps), len(gens)), np.nan)
-            for h in history:
-                table[reps.index(h["replication"]), gens.index(h["generation"])] = h[f"{which}/{c}"]
+            gens, table = _by_replication(history, f"{which}/{c}")
             ax.plot(gens, np.nanmean(table, 0), color=color, label=f"{which} of generation")
             ax.fill_between(gens, np.nanmin(table, 0), np.nanmax(table, 0), color=color, alpha=0.15, lw=0)
         ax.set_title(c)
@@ -314,50 +321,37 @@ def compare(args):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from evojax_swarm import experiment
     from evojax_swarm.experiments.common import markdown_table
 
     found = _variant_files(args.dirs)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig, axes = plt.subplots(1, len(COMPONENTS), figsize=(3.4 * len(COMPONENTS), 3.2), dpi=110)
-    rows, runs, task = [], {}, None
+    rows, runs = [], {}
     for (v, d), color in zip(found.items(), ("tab:red", "tab:blue", "tab:green")):
         hist = [json.loads(x) for x in (d / f"generations_{v}.jsonl").read_text().splitlines()]
-        gens = sorted({h["generation"] for h in hist})
-        reps = sorted({h["replication"] for h in hist})
-        steps = np.zeros((len(reps), len(gens)))
-        for h in hist:
-            steps[reps.index(h["replication"]), gens.index(h["generation"])] = h["eval_steps"]
+        gens, steps = _by_replication(hist, "eval_steps")
         for ax, c in zip(axes, COMPONENTS):
-            table = np.full((len(reps), len(gens)), np.nan)
-            for h in hist:
-                table[reps.index(h["replication"]), gens.index(h["generation"])] = h[f"best/{c}"]
-            ax.plot(steps.mean(0), np.nanmean(table, 0), color=color, label=f"{v} ({len(reps)} repl.)")
+            ax.plot(steps.mean(0), np.nanmean(_by_replication(hist, f"best/{c}")[1], 0), color=color,
+                    label=f"{v} ({len(steps)} repl.)")
             ax.set_title(f"{c} (best of generation)", fontsize=9)
             ax.set_xlabel("evaluation steps")
             ax.grid(alpha=0.3)
-        post = [json.loads(x) for x in (d / f"post_{v}.jsonl").read_text().splitlines()] if (
-            d / f"post_{v}.jsonl").exists() else []
-        rows.append([v, len(reps), gens[-1], float(steps[:, -1].mean())]
+        post_path, tracks_path = d / f"post_{v}.jsonl", d / f"tracks_{v}.npz"
+        post = [json.loads(x) for x in post_path.read_text().splitlines()] if post_path.exists() else []
+        rows.append([v, len(steps), gens[-1], float(steps[:, -1].mean())]
                     + [float(np.mean([p[f"post_{c}"] for p in post])) if post else float("nan")
                        for c in COMPONENTS + ("steps",)])
-        task = experiment.build(experiment.load_scenario(SCENARIOS[v])).task
-        tracks_path = d / f"tracks_{v}.npz"
         if tracks_path.exists():
             z = np.load(tracks_path)
             runs[f"{v}: replication {int(z['replication'])}"] = (z["xy"], z["alive"])
-        elif (d / f"best_genome_{v}.npy").exists():  # written before the tracks were kept
-            print(f"compare: {tracks_path.name} missing; one episode of best_genome_{v}.npy (scenario defaults)")
-            runs[f"{v}: best replication"] = torso_tracks(task, np.load(d / f"best_genome_{v}.npy"),
-                                                          jax.random.key(TRACKS_SEED))
     axes[0].legend(fontsize=7)
     fig.suptitle("fitness components of both fitness variants (mean over replications)", fontsize=9)
     fig.tight_layout()
     fig.savefig(f"{out}_components.png")
     plt.close(fig)
     if runs:
-        plot_tracks(runs, f"{out}_tracks.png", task)
+        plot_tracks(runs, f"{out}_tracks.png")
     header = ["variant", "replications", "generations", "evaluation steps"] + [
         f"post {c}" for c in COMPONENTS + ("steps",)]
     table = markdown_table(header, rows)

@@ -335,7 +335,7 @@ class AntAggregation(EpisodeTask):
     def render_best(self, out_dir, theta: Array, key: Array) -> list[Path]:
         path = Path(out_dir) / "ant_tracks.png"
         tracks, alive = torso_tracks(self, jnp.asarray(theta), key)
-        plot_tracks({"best": (tracks, alive)}, path, self)
+        plot_tracks({"best": (tracks, alive)}, path)
         return [path]
 
 
@@ -371,7 +371,7 @@ def torso_tracks(task: AntAggregation, theta: Array, key: Array):
     return np.asarray(xy), np.asarray(alive)
 
 
-def plot_tracks(runs: dict, path, task: AntAggregation) -> None:
+def plot_tracks(runs: dict, path) -> None:
     """Top view of the ants' paths (seed 004, Fig. 5): one panel per entry of ``runs``."""
     import matplotlib
 
