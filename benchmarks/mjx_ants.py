@@ -60,8 +60,9 @@ ROOT = Path(__file__).resolve().parent.parent
 CPU_BATCHES = (1, 16, 64, 256)
 GPU_BATCHES = (1, 64, 256, 1024, 4096)
 TRACKS_SEED = 20_000  # the post-evaluation episode drawn in tracks_<variant>.png
-SCENARIOS = {"paper": "ant_aggregation", "cohesion": "ant_aggregation_variant"}
-COMPONENTS = ("F", "P", "D", "D_wide", "S", "J")
+SCENARIOS = {"paper": "ant_aggregation", "cohesion": "ant_aggregation_variant",
+             "formation": "ant_aggregation_formation"}
+COMPONENTS = ("F", "P", "D", "D_wide", "G", "S", "J")
 
 
 def emit(record: dict, out=None) -> None:
@@ -264,13 +265,26 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
             **{f"post_{c}_mean": float(np.mean([r[f"post_{c}"] for r in post_rows])) for c in COMPONENTS + ("steps",)}}
 
 
+def track_spread(xy: np.ndarray, alive: np.ndarray) -> tuple[float, float]:
+    """Mean pairwise distance of the ants (f32[frames, n, 2]) at the first and the last live frame."""
+    n = xy.shape[1]
+    last = int(np.flatnonzero(alive)[-1]) if np.any(alive) else 0
+    iu = np.triu_indices(n, 1)
+
+    def mean_distance(p):
+        return float(np.mean(np.linalg.norm(p[:, None] - p[None], axis=-1)[iu]))
+
+    return mean_distance(xy[0]), mean_distance(xy[last])
+
+
 def _by_replication(history: list[dict], key: str):
     """``(generations, f32[replications, generations])`` of one logged quantity."""
     gens = sorted({h["generation"] for h in history})
     reps = sorted({h["replication"] for h in history})
     table = np.full((len(reps), len(gens)), np.nan)
     for h in history:
-        table[reps.index(h["replication"]), gens.index(h["generation"])] = h[key]
+        # NaN where a run predates a component (G came with the "formation" variant)
+        table[reps.index(h["replication"]), gens.index(h["generation"])] = h.get(key, np.nan)
     return gens, table
 
 
@@ -332,19 +346,24 @@ def compare(args):
         hist = [json.loads(x) for x in (d / f"generations_{v}.jsonl").read_text().splitlines()]
         gens, steps = _by_replication(hist, "eval_steps")
         for ax, c in zip(axes, COMPONENTS):
-            ax.plot(steps.mean(0), np.nanmean(_by_replication(hist, f"best/{c}")[1], 0), color=color,
-                    label=f"{v} ({len(steps)} repl.)")
+            best = _by_replication(hist, f"best/{c}")[1]
+            if np.isnan(best).all():  # a component this variant's run did not log
+                continue
+            ax.plot(steps.mean(0), np.nanmean(best, 0), color=color, label=f"{v} ({len(steps)} repl.)")
             ax.set_title(f"{c} (best of generation)", fontsize=9)
             ax.set_xlabel("evaluation steps")
             ax.grid(alpha=0.3)
         post_path, tracks_path = d / f"post_{v}.jsonl", d / f"tracks_{v}.npz"
         post = [json.loads(x) for x in post_path.read_text().splitlines()] if post_path.exists() else []
         rows.append([v, len(steps), gens[-1], float(steps[:, -1].mean())]
-                    + [float(np.mean([p[f"post_{c}"] for p in post])) if post else float("nan")
+                    + [float(np.mean([p.get(f"post_{c}", np.nan) for p in post])) if post else float("nan")
                        for c in COMPONENTS + ("steps",)])
+        spread = (float("nan"),) * 2
         if tracks_path.exists():
             z = np.load(tracks_path)
             runs[f"{v}: replication {int(z['replication'])}"] = (z["xy"], z["alive"])
+            spread = track_spread(z["xy"], z["alive"])
+        rows[-1] += list(spread)
     axes[0].legend(fontsize=7)
     fig.suptitle("fitness components of both fitness variants (mean over replications)", fontsize=9)
     fig.tight_layout()
@@ -353,10 +372,12 @@ def compare(args):
     if runs:
         plot_tracks(runs, f"{out}_tracks.png")
     header = ["variant", "replications", "generations", "evaluation steps"] + [
-        f"post {c}" for c in COMPONENTS + ("steps",)]
+        f"post {c}" for c in COMPONENTS + ("steps",)] + ["spread at start (m)", "spread at end (m)"]
     table = markdown_table(header, rows)
     Path(f"{out}.md").write_text(
-        f"Post-evaluation means over replications ({args.dirs}); per-ant sums over an episode.\n\n{table}\n")
+        f"Post-evaluation means over replications ({args.dirs}); per-ant sums over an episode. Spread: mean "
+        f"distance between two ants in the drawn episode (tracks_<variant>.npz), at its first and last live "
+        f"frame (the 2 m start cross: 2.73 m; eq. 5's target: 1.5 m).\n\n{table}\n")
     print(table)
 
 

@@ -119,6 +119,14 @@ def test_fitness_components_on_a_scripted_step():
     cohesion = AntAggregation(n_agents=3, fitness_variant="cohesion", **FAST)
     f_var = cohesion.step_fitness({k: jnp.asarray(v) for k, v in r.items()})
     np.testing.assert_allclose(f_var, r["P"] * r["D_wide"] + r["S"] + r["J"], rtol=1e-6)
+    # the formation gate: G = exp(-(dev(t) - dev(0)) / w), 1 without a reference, > 1 when the error shrank
+    np.testing.assert_allclose(r["G"], 1.0)
+    dev0 = jnp.asarray(dev) + jnp.array([0.1, 0.0, -0.2])
+    g = np.asarray(task.step_rewards(xy, new_xy, motors, joints, dev0)["G"])
+    np.testing.assert_allclose(g, np.exp(np.array([0.1, 0.0, -0.2]) / 0.5), rtol=1e-4)
+    formation = AntAggregation(n_agents=3, fitness_variant="formation", **FAST)
+    r_g = {**{k: jnp.asarray(v) for k, v in r.items()}, "G": jnp.asarray(g)}
+    np.testing.assert_allclose(formation.step_fitness(r_g), r["P"] * g + r["S"] + r["J"], rtol=1e-5)
     # eq. 5 on the 2 m start cross is numerically zero; the centre of a 1.5 m cross gets 1
     cross = jnp.asarray(ants.cross_formation(2.0))
     big = AntAggregation(**FAST)
@@ -146,6 +154,7 @@ def test_a_fall_masks_the_rest_of_the_episode():
     assert float(comp["steps"][0]) == 3  # steps 0, 1 and the falling step 2
     assert float(comp["fallen"][0]) == 1
     np.testing.assert_allclose(float(comp["P"][0]), 3 * 0.1 / task.control_dt, rtol=1e-5)
+    np.testing.assert_allclose(float(comp["G"][0]), 3.0, rtol=1e-5)  # walking abreast keeps the formation: G = 1
     j_per_step = -0.1 * np.sum(np.abs(np.asarray(task.joint_positions(d))[0]) > 0.99)
     np.testing.assert_allclose(float(fit[0]), float(comp["P"][0] + comp["D"][0] + comp["S"][0] + 3 * j_per_step),
                                rtol=1e-5)
@@ -165,7 +174,7 @@ def test_one_generation_compiles_once_and_a_fall_freezes_the_world():
     assert int(state.generation) == 2 and int(state.episodes) == 2 * 4
     for h in (h1, h2):
         assert np.all(np.isfinite(h["fitness_best"])) and np.all(h["n_nonfinite"] == 0)
-        for name in ("F", "P", "D", "S", "J", "D_wide", "steps", "fallen"):
+        for name in ("F", "P", "D", "S", "J", "D_wide", "G", "steps", "fallen"):
             assert np.all(np.isfinite(h[f"mean/{name}"])), name
         assert np.all(h["mean/steps"] == 4) and np.all(h["mean/fallen"] == 0)  # nobody falls in 4 steps
     # a fall height above the start pose: every episode ends in its first step, and

@@ -85,6 +85,24 @@ proprioception and the target bearing): under either fitness the homogeneous
 controller can keep the swarm together only by making every ant walk the same
 straight course at the same speed (which the variant rewards and eq. 6 does not),
 or through contacts; a nearer common ``target`` makes the courses converge.
+
+On the CPU (one replication, 80 generations, ``benchmarks/results/mjx_ants_cpu``)
+the cohesion variant did not learn to walk: at the start cross the gate is ~0.12,
+so locomotion pays an eighth of what it pays under eq. 6 while J (~-0.7 per step
+for a random controller) is untouched, and the cheapest gain is to fall early.
+
+``fitness_variant = "formation"`` (ours, second attempt) keeps the gate but measures
+it against the start::
+
+    G_i = exp(-(dev_i(t) - dev_i(0)) / w),   F_formation = (1/N) sum_i (P_i * G_i + S_i + J_i)
+
+dev_i = mean_{j != i} |1.5 - d_ij| (eq. 5's exponent), dev_i(0) at the reset. At the
+start G = 1, so evolution first sees eq. 6 without D (which is zero there anyway)
+and learns to walk as under eq. 6; then every 10 cm an ant's mean distance error
+grows costs it ~18% of its locomotion pay, and every 10 cm it shrinks adds ~22%
+(G is not capped: an outer ant of the 2 m cross that closed to the 1.5 m target
+distance would earn exp(1.41 / 0.5) ~ 17 times eq. 6's P). Scattering, eq. 6's
+outcome (Fig. 5), becomes the costly course, tightening the formation the paid one.
 """
 
 from __future__ import annotations
@@ -109,7 +127,7 @@ Array = jax.Array
 
 __all__ = ["AntAggregation", "AntWorld", "torso_tracks", "quat_to_rpy", "FITNESS_VARIANTS"]
 
-FITNESS_VARIANTS = ("paper", "cohesion")
+FITNESS_VARIANTS = ("paper", "cohesion", "formation")
 PROGRESS = ("displacement", "target")
 OBS_DIM = 28
 
@@ -160,7 +178,7 @@ class AntAggregation(EpisodeTask):
     target_distance: float = 1.5  # m (eq. 5)
     kernel_rate: float = 100.0  # 1/m (eq. 5)
     fitness_variant: str = "paper"
-    kernel_width: float = 0.5  # m: the "cohesion" variant's kernel
+    kernel_width: float = 0.5  # m: the "cohesion" and "formation" variants' kernel
     progress: str = "displacement"
     ant_contacts: bool = True
     max_ant_pairs: int = 8  # ant-ant geom pairs kept per geom-type group (MJX broad phase)
@@ -285,11 +303,13 @@ class AntAggregation(EpisodeTask):
         return AntWorld(data=data, z_init=world.z_init, xy=self.ant_xy(data), alive=alive)
 
     # -- fitness ------------------------------------------------------------------
-    def step_rewards(self, xy: Array, new_xy: Array, motors: Array, joint_positions: Array) -> dict:
-        """Eqs. 2-5 for one control step, per ant (f32[n] each).
+    def step_rewards(self, xy: Array, new_xy: Array, motors: Array, joint_positions: Array,
+                     deviation0: Array | None = None) -> dict:
+        """Eqs. 2-5 for one control step, per ant (f32[n] each), and the variants' kernels.
 
         xy, new_xy: f32[n, 2] positions before and after; motors: f32[n, 8] in [-1, 1];
-        joint_positions: f32[n, 8] after the step, scaled onto [-1, 1].
+        joint_positions: f32[n, 8] after the step, scaled onto [-1, 1]; deviation0: f32[n],
+        eq. 5's exponent at the reset (gives the "formation" gate G; without it G = 1).
         """
         if self.progress == "displacement":
             p = jnp.linalg.norm(new_xy - xy, axis=1) / self.control_dt
@@ -303,30 +323,37 @@ class AntAggregation(EpisodeTask):
             "S": -0.01 * jnp.mean(motors * motors, axis=1),
             "J": -0.1 * jnp.sum(jnp.abs(joint_positions) > 0.99, axis=1).astype(jnp.float32),
             "D_wide": jnp.exp(-deviation / self.kernel_width),
+            "G": (jnp.ones_like(deviation) if deviation0 is None
+                  else jnp.exp(-(deviation - deviation0) / self.kernel_width)),
         }
 
     def step_fitness(self, r: dict) -> Array:
-        """F per ant for one step: eq. 6's summand, or the cohesion variant's."""
+        """F per ant for one step: eq. 6's summand, or a variant's."""
         if self.fitness_variant == "paper":
             return r["P"] + r["D"] + r["S"] + r["J"]
-        return r["P"] * r["D_wide"] + r["S"] + r["J"]
+        gate = r["D_wide"] if self.fitness_variant == "cohesion" else r["G"]
+        return r["P"] * gate + r["S"] + r["J"]
 
     def init_score(self, world: AntWorld):
         zero = jnp.zeros(self.n_agents, jnp.float32)
         return {"F": zero, "P": zero, "D": zero, "S": zero, "J": zero, "D_wide": zero, "PD": zero,
-                "steps": jnp.zeros((), jnp.float32)}
+                "G": zero, "PG": zero, "steps": jnp.zeros((), jnp.float32),
+                "deviation0": pair_deviation(world.xy, self.target_distance)}
 
     def score(self, score, world: AntWorld, new_world: AntWorld, actions: Array):
-        r = self.step_rewards(world.xy, new_world.xy, jnp.clip(actions, -1.0, 1.0), self.joint_positions(new_world.data))
+        r = self.step_rewards(world.xy, new_world.xy, jnp.clip(actions, -1.0, 1.0),
+                              self.joint_positions(new_world.data), score["deviation0"])
         r["PD"] = r["P"] * r["D_wide"]
+        r["PG"] = r["P"] * r["G"]
         r["F"] = self.step_fitness(r)
         live = world.alive.astype(jnp.float32)  # the step in which an ant falls still counts
         out = {k: score[k] + live * r[k] for k in r}
         out["steps"] = score["steps"] + live
+        out["deviation0"] = score["deviation0"]
         return out
 
     def finalize(self, score, world: AntWorld):
-        components = {k: jnp.mean(v)[None] for k, v in score.items() if k != "steps"}
+        components = {k: jnp.mean(v)[None] for k, v in score.items() if k not in ("steps", "deviation0")}
         components["steps"] = score["steps"][None]
         components["fallen"] = (~world.alive).astype(jnp.float32)[None]
         return components["F"], components
