@@ -61,7 +61,7 @@ CPU_BATCHES = (1, 16, 64, 256)
 GPU_BATCHES = (1, 64, 256, 1024, 4096)
 TRACKS_SEED = 20_000  # the post-evaluation episode drawn in tracks_<variant>.png
 SCENARIOS = {"paper": "ant_aggregation", "cohesion": "ant_aggregation_variant",
-             "formation": "ant_aggregation_formation"}
+             "formation": "ant_aggregation_formation", "formation_cap": "ant_aggregation_formation_cap"}
 COMPONENTS = ("F", "P", "D", "D_wide", "G", "S", "J")
 
 

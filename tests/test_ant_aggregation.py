@@ -36,6 +36,8 @@ def test_registered_with_the_paper_structure():
     np.testing.assert_allclose(sw.start_xy, [[0, 0], [2, 0], [0, 2], [-2, 0], [0, -2]])
     with pytest.raises(ValueError, match="fitness_variant"):
         AntAggregation(fitness_variant="nope")
+    with pytest.raises(ValueError, match="gate_max"):
+        AntAggregation(gate_max=0.5)
     with pytest.raises(ValueError, match="interlock"):
         AntAggregation(spacing=1.0)
 
@@ -124,6 +126,9 @@ def test_fitness_components_on_a_scripted_step():
     dev0 = jnp.asarray(dev) + jnp.array([0.1, 0.0, -0.2])
     g = np.asarray(task.step_rewards(xy, new_xy, motors, joints, dev0)["G"])
     np.testing.assert_allclose(g, np.exp(np.array([0.1, 0.0, -0.2]) / 0.5), rtol=1e-4)
+    capped = AntAggregation(n_agents=3, fitness_variant="formation", gate_max=1.0, **FAST)
+    g_capped = np.asarray(capped.step_rewards(xy, new_xy, motors, joints, dev0)["G"])
+    np.testing.assert_allclose(g_capped, np.minimum(g, 1.0), rtol=1e-6)
     formation = AntAggregation(n_agents=3, fitness_variant="formation", **FAST)
     r_g = {**{k: jnp.asarray(v) for k, v in r.items()}, "G": jnp.asarray(g)}
     np.testing.assert_allclose(formation.step_fitness(r_g), r["P"] * g + r["S"] + r["J"], rtol=1e-5)

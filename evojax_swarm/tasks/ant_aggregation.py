@@ -179,6 +179,7 @@ class AntAggregation(EpisodeTask):
     kernel_rate: float = 100.0  # 1/m (eq. 5)
     fitness_variant: str = "paper"
     kernel_width: float = 0.5  # m: the "cohesion" and "formation" variants' kernel
+    gate_max: float = math.inf  # "formation": G capped here (1: scattering costs, tightening earns nothing)
     progress: str = "displacement"
     ant_contacts: bool = True
     max_ant_pairs: int = 8  # ant-ant geom pairs kept per geom-type group (MJX broad phase)
@@ -201,6 +202,8 @@ class AntAggregation(EpisodeTask):
             raise ValueError(f"n_substeps must be >= 1, got {self.n_substeps}")
         if self.control_dt <= 0 or self.kernel_width <= 0 or self.kernel_rate <= 0:
             raise ValueError("control_dt, kernel_width and kernel_rate must be > 0")
+        if not self.gate_max >= 1.0:
+            raise ValueError(f"gate_max must be >= 1 (G = 1 at the start), got {self.gate_max}")
         if len(self.target) != 2:
             raise ValueError(f"target is (x, y), got {self.target!r}")
         if self.spacing < 1.5:
@@ -324,7 +327,7 @@ class AntAggregation(EpisodeTask):
             "J": -0.1 * jnp.sum(jnp.abs(joint_positions) > 0.99, axis=1).astype(jnp.float32),
             "D_wide": jnp.exp(-deviation / self.kernel_width),
             "G": (jnp.ones_like(deviation) if deviation0 is None
-                  else jnp.exp(-(deviation - deviation0) / self.kernel_width)),
+                  else jnp.minimum(jnp.exp(-(deviation - deviation0) / self.kernel_width), self.gate_max)),
         }
 
     def step_fitness(self, r: dict) -> Array:
