@@ -140,6 +140,14 @@ def test_fitness_components_on_a_scripted_step():
     assert float(big.step_rewards(small, small, jnp.zeros((5, 8)), jnp.zeros((5, 8)))["D"][0]) == pytest.approx(1.0)
 
 
+@pytest.mark.parametrize("scenario, variant, gate_max", [
+    ("ant_aggregation", "paper", math.inf), ("ant_aggregation_variant", "cohesion", math.inf),
+    ("ant_aggregation_formation", "formation", math.inf), ("ant_aggregation_formation_cap", "formation", 1.0)])
+def test_fitness_variant_scenarios(scenario, variant, gate_max):
+    task = build(load_scenario(scenario)).task
+    assert (task.fitness_variant, task.gate_max, task.kernel_width) == (variant, gate_max, 0.5)
+
+
 def test_a_fall_masks_the_rest_of_the_episode():
     """Scripted worlds through score: the step in which an ant falls counts, later ones do not."""
     task = AntAggregation(n_agents=2, **FAST)
