@@ -342,7 +342,7 @@ def compare(args):
     out.parent.mkdir(parents=True, exist_ok=True)
     fig, axes = plt.subplots(1, len(COMPONENTS), figsize=(3.4 * len(COMPONENTS), 3.2), dpi=110)
     rows, runs = [], {}
-    for (v, d), color in zip(found.items(), ("tab:red", "tab:blue", "tab:green")):
+    for (v, d), color in zip(found.items(), plt.rcParams["axes.prop_cycle"].by_key()["color"]):
         hist = [json.loads(x) for x in (d / f"generations_{v}.jsonl").read_text().splitlines()]
         gens, steps = _by_replication(hist, "eval_steps")
         for ax, c in zip(axes, COMPONENTS):

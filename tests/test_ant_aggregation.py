@@ -240,3 +240,12 @@ def test_reproduce_saves_every_chunk_and_resumes(tmp_path):
     assert (tmp_path / "cmp_components.png").stat().st_size > 0 and (tmp_path / "cmp_tracks.png").stat().st_size > 0
     with pytest.raises(SystemExit, match="no directory"):
         bench.main(["compare", str(tmp_path / "cmp_missing_dir_is_an_error")])
+    # every variant found gets its row and its curve (the paper run's files, renamed)
+    for v in bench.SCENARIOS:
+        d = tmp_path / "all" / v
+        d.mkdir(parents=True)
+        for kind, ext in (("generations", "jsonl"), ("post", "jsonl"), ("tracks", "npz")):
+            (d / f"{kind}_{v}.{ext}").write_bytes((tmp_path / f"{kind}_paper.{ext}").read_bytes())
+    bench.main(["compare", *(str(tmp_path / "all" / v) for v in bench.SCENARIOS), "--out", str(tmp_path / "all" / "cmp")])
+    rows = [x for x in (tmp_path / "all" / "cmp.md").read_text().splitlines() if x.startswith("| ") and "---" not in x]
+    assert [r.split(" | ")[0][2:] for r in rows[1:]] == list(bench.SCENARIOS)

@@ -103,6 +103,18 @@ grows costs it ~18% of its locomotion pay, and every 10 cm it shrinks adds ~22%
 (G is not capped: an outer ant of the 2 m cross that closed to the 1.5 m target
 distance would earn exp(1.41 / 0.5) ~ 17 times eq. 6's P). Scattering, eq. 6's
 outcome (Fig. 5), becomes the costly course, tightening the formation the paid one.
+``gate_max = 1`` (scenario ``ant_aggregation_formation_cap``) caps G: scattering
+costs, tightening earns nothing extra (and the swarm average of an uncapped,
+convex gate rewards ants moving apart unevenly).
+
+On the CPU neither form learned to walk in 50-100 generations (one replication
+each, ``benchmarks/results/mjx_ants_cpu``): both settle, like "cohesion", on
+lunges that end in a fall after ~100-250 steps, where under eq. 6 the best of a
+generation walks all 1000 steps (P > 500) in 39 of 80 generations from the 10th. Any gate that shrinks the locomotion pay as
+early, still scattering gaits spread makes a long walk worth less against the
+per-step penalty J than a short lunge; eq. 6's sum is immune to that. What this
+points to (not tried): a gate that starts after locomotion has evolved (staged
+weighting over generations), or J paid only while the gate is open.
 """
 
 from __future__ import annotations
