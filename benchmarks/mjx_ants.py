@@ -12,8 +12,10 @@ times the previous default):
 - ``engine = "c_mj_step"``: ``mujoco.mj_step`` on one thread, same model and options;
 - ``engine = "c_rollout"``: ``mujoco.rollout`` over all cores at each batch size.
 
-``reproduce`` runs OpenAI-ES (``scenarios/ant_aggregation.toml`` and
-``ant_aggregation_variant.toml``) for ``--generations`` generations and
+``reproduce`` runs OpenAI-ES on each ``--variants`` fitness (``SCENARIOS``: ``paper``,
+eq. 6, ``scenarios/ant_aggregation.toml``; ours: ``cohesion``, ``formation`` and
+``formation_cap``, ``ant_aggregation_{variant,formation,formation_cap}.toml``; all four
+by default) for ``--generations`` generations and
 ``--replications`` vmapped replications, post-evaluates every replication's best
 genome over 3 episodes, and writes into ``--out``: ``generations_<variant>.jsonl``
 (one line per generation and replication, every fitness component, appended after
@@ -32,7 +34,8 @@ spread over several device sessions::
 ``compare DIR [DIR ...] --out PREFIX`` puts the variants found in those directories
 side by side from the files alone: ``PREFIX_components.png`` (best-of-generation
 components against evaluation steps), ``PREFIX_tracks.png`` (each variant's
-``tracks_<variant>.npz``) and ``PREFIX.md`` (post-evaluation means).
+``tracks_<variant>.npz``) and ``PREFIX.md`` (post-evaluation means, and the swarm's
+spread at the start and end of the drawn episode).
 """
 
 from __future__ import annotations
@@ -365,7 +368,7 @@ def compare(args):
             spread = track_spread(z["xy"], z["alive"])
         rows[-1] += list(spread)
     axes[0].legend(fontsize=7)
-    fig.suptitle("fitness components of both fitness variants (mean over replications)", fontsize=9)
+    fig.suptitle("fitness components of each fitness variant (mean over replications)", fontsize=9)
     fig.tight_layout()
     fig.savefig(f"{out}_components.png")
     plt.close(fig)

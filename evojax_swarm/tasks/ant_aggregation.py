@@ -97,9 +97,9 @@ it against the start::
     G_i = exp(-(dev_i(t) - dev_i(0)) / w),   F_formation = (1/N) sum_i (P_i * G_i + S_i + J_i)
 
 dev_i = mean_{j != i} |1.5 - d_ij| (eq. 5's exponent), dev_i(0) at the reset. At the
-start G = 1, so evolution first sees eq. 6 without D (which is zero there anyway)
-and learns to walk as under eq. 6; then every 10 cm an ant's mean distance error
-grows costs it ~18% of its locomotion pay, and every 10 cm it shrinks adds ~22%
+start G = 1, so the first generations see eq. 6 without D (which is zero there
+anyway); then every 10 cm an ant's mean distance error grows costs it ~18% of its
+locomotion pay, and every 10 cm it shrinks adds ~22%
 (G is not capped: an outer ant of the 2 m cross that closed to the 1.5 m target
 distance would earn exp(1.41 / 0.5) ~ 17 times eq. 6's P). Scattering, eq. 6's
 outcome (Fig. 5), becomes the costly course, tightening the formation the paid one.
@@ -110,9 +110,10 @@ convex gate rewards ants moving apart unevenly).
 On the CPU neither form learned to walk in 50-100 generations (one replication
 each, ``benchmarks/results/mjx_ants_cpu``): both settle, like "cohesion", on
 lunges that end in a fall after ~100-250 steps, where under eq. 6 the best of a
-generation walks all 1000 steps (P > 500) in 39 of 80 generations from the 10th. Any gate that shrinks the locomotion pay as
-early, still scattering gaits spread makes a long walk worth less against the
-per-step penalty J than a short lunge; eq. 6's sum is immune to that. What this
+generation walks all 1000 steps (P > 500) in 39 of 80 generations from the 10th.
+A gate that shrinks the locomotion pay while the early gaits still scatter the
+ants makes a long walk worth less, against the per-step penalty J, than a short
+lunge; eq. 6's sum is immune to that. What this
 points to (not tried): a gate that starts after locomotion has evolved (staged
 weighting over generations), or J paid only while the gate is open.
 """
