@@ -358,15 +358,14 @@ def compare(args):
             ax.grid(alpha=0.3)
         post_path, tracks_path = d / f"post_{v}.jsonl", d / f"tracks_{v}.npz"
         post = [json.loads(x) for x in post_path.read_text().splitlines()] if post_path.exists() else []
-        rows.append([v, len(steps), gens[-1], float(steps[:, -1].mean())]
-                    + [float(np.mean([p.get(f"post_{c}", np.nan) for p in post])) if post else float("nan")
-                       for c in COMPONENTS + ("steps",)])
         spread = (float("nan"),) * 2
         if tracks_path.exists():
             z = np.load(tracks_path)
             runs[f"{v}: replication {int(z['replication'])}"] = (z["xy"], z["alive"])
             spread = track_spread(z["xy"], z["alive"])
-        rows[-1] += list(spread)
+        rows.append([v, len(steps), gens[-1], float(steps[:, -1].mean())]
+                    + [float(np.mean([p.get(f"post_{c}", np.nan) for p in post])) if post else float("nan")
+                       for c in COMPONENTS + ("steps",)] + list(spread))
     axes[0].legend(fontsize=7)
     fig.suptitle("fitness components of each fitness variant (mean over replications)", fontsize=9)
     fig.tight_layout()

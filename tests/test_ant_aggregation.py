@@ -13,7 +13,7 @@ from evojax_swarm.experiment import apply_overrides, build, load_scenario
 from evojax_swarm.physics.mjx import ants
 from evojax_swarm.tasks import TASKS, make_task
 from evojax_swarm.rollout import rollout
-from evojax_swarm.tasks.ant_aggregation import AntAggregation, AntWorld
+from evojax_swarm.tasks.ant_aggregation import AntAggregation, AntWorld, pair_deviation
 
 # Short episodes, one physics step per control step: every MJX compile here is small.
 FAST = dict(n_steps=4, n_substeps=1, control_dt=0.0165 / 4)
@@ -68,7 +68,8 @@ def test_observation_on_a_hand_set_pose():
     task = AntAggregation(**FAST)
     sw, d = _hand_pose()
     data = mjx.put_data(sw.model, d)
-    world = AntWorld(data=data, z_init=jnp.full(5, 0.5), xy=task.ant_xy(data), alive=jnp.array(True))
+    world = AntWorld(data=data, z_init=jnp.full(5, 0.5), xy=task.ant_xy(data), alive=jnp.array(True),
+                     deviation0=jnp.zeros(5))
     obs = np.asarray(jax.jit(task.sensors)(world))
     assert obs.shape == (5, 28)
     o = obs[0]
@@ -158,7 +159,8 @@ def test_a_fall_masks_the_rest_of_the_episode():
     worlds = []
     for x, a in zip(xs, [True] + alive):
         xy = jnp.array([[x, 0.0], [x, 2.0]])
-        worlds.append(AntWorld(data=d, z_init=jnp.zeros(2), xy=xy, alive=jnp.array(a)))
+        worlds.append(AntWorld(data=d, z_init=jnp.zeros(2), xy=xy, alive=jnp.array(a),
+                               deviation0=pair_deviation(jnp.array([[0.0, 0.0], [0.0, 2.0]]), 1.5)))
     score = task.init_score(worlds[0])
     motors = jnp.zeros((2, 8))
     for w, nw in zip(worlds[:-1], worlds[1:]):

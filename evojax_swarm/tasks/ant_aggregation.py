@@ -151,6 +151,7 @@ class AntWorld:
     z_init: Array  # f32[n]: torso heights at the start (input 0)
     xy: Array  # f32[n, 2]: ant positions, mean of the bodies' centres of mass
     alive: Array  # bool[]: no ant has fallen yet
+    deviation0: Array  # f32[n]: eq. 5's exponent at the reset (the "formation" gate's reference)
 
 
 def quat_to_rpy(quat: Array) -> Array:
@@ -262,8 +263,9 @@ class AntAggregation(EpisodeTask):
         noise = jax.random.uniform(key, hinges.shape, minval=-self.joint_noise, maxval=self.joint_noise)
         qpos = jnp.asarray(sw.qpos_init, jnp.float32).at[hinges].add(noise)
         data = mjx.kinematics(mx, mjx.make_data(mx).replace(qpos=qpos))
-        return AntWorld(data=data, z_init=qpos[jnp.asarray(sw.root_qpos) + 2], xy=self.ant_xy(data),
-                        alive=jnp.array(True))
+        xy = self.ant_xy(data)
+        return AntWorld(data=data, z_init=qpos[jnp.asarray(sw.root_qpos) + 2], xy=xy, alive=jnp.array(True),
+                        deviation0=pair_deviation(xy, self.target_distance))
 
     def joint_positions(self, data: mjx.Data) -> Array:
         """f32[n, 8]: joint angles scaled onto [-1, 1] over their ranges."""
@@ -316,7 +318,7 @@ class AntAggregation(EpisodeTask):
         data = jax.tree.map(lambda a, b: jnp.where(keep, a, b), new, world.data)
         height = data.qpos[jnp.asarray(sw.root_qpos) + 2]
         alive = keep & jnp.all(height >= self.fall_height)
-        return AntWorld(data=data, z_init=world.z_init, xy=self.ant_xy(data), alive=alive)
+        return struct.replace(world, data=data, xy=self.ant_xy(data), alive=alive)
 
     # -- fitness ------------------------------------------------------------------
     def step_rewards(self, xy: Array, new_xy: Array, motors: Array, joint_positions: Array,
@@ -353,23 +355,21 @@ class AntAggregation(EpisodeTask):
     def init_score(self, world: AntWorld):
         zero = jnp.zeros(self.n_agents, jnp.float32)
         return {"F": zero, "P": zero, "D": zero, "S": zero, "J": zero, "D_wide": zero, "PD": zero,
-                "G": zero, "PG": zero, "steps": jnp.zeros((), jnp.float32),
-                "deviation0": pair_deviation(world.xy, self.target_distance)}
+                "G": zero, "PG": zero, "steps": jnp.zeros((), jnp.float32)}
 
     def score(self, score, world: AntWorld, new_world: AntWorld, actions: Array):
         r = self.step_rewards(world.xy, new_world.xy, jnp.clip(actions, -1.0, 1.0),
-                              self.joint_positions(new_world.data), score["deviation0"])
+                              self.joint_positions(new_world.data), world.deviation0)
         r["PD"] = r["P"] * r["D_wide"]
         r["PG"] = r["P"] * r["G"]
         r["F"] = self.step_fitness(r)
         live = world.alive.astype(jnp.float32)  # the step in which an ant falls still counts
         out = {k: score[k] + live * r[k] for k in r}
         out["steps"] = score["steps"] + live
-        out["deviation0"] = score["deviation0"]
         return out
 
     def finalize(self, score, world: AntWorld):
-        components = {k: jnp.mean(v)[None] for k, v in score.items() if k not in ("steps", "deviation0")}
+        components = {k: jnp.mean(v)[None] for k, v in score.items() if k != "steps"}
         components["steps"] = score["steps"][None]
         components["fallen"] = (~world.alive).astype(jnp.float32)[None]
         return components["F"], components
