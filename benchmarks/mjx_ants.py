@@ -14,8 +14,9 @@ times the previous default):
 
 ``reproduce`` runs OpenAI-ES on each ``--variants`` fitness (``SCENARIOS``: ``paper``,
 eq. 6, ``scenarios/ant_aggregation.toml``; ours: ``cohesion``, ``formation`` and
-``formation_cap``, ``ant_aggregation_{variant,formation,formation_cap}.toml``; all four
-by default) for ``--generations`` generations and
+``formation_cap``, ``ant_aggregation_{variant,formation,formation_cap}.toml``, and
+``staged``: eq. 6 for ``--stage-generations`` generations, then ``formation_cap`` from the
+same ES state; all five by default) for ``--generations`` generations and
 ``--replications`` vmapped replications, post-evaluates every replication's best
 genome over 3 episodes, and writes into ``--out``: ``generations_<variant>.jsonl``
 (one line per generation and replication, every fitness component, appended after
@@ -54,6 +55,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
+from evojax_swarm import struct
 from evojax_swarm.io import checkpoint
 from evojax_swarm.physics.mjx import stepping
 from evojax_swarm.tasks import post_evaluate
@@ -64,7 +66,12 @@ CPU_BATCHES = (1, 16, 64, 256)
 GPU_BATCHES = (1, 64, 256, 1024, 4096)
 TRACKS_SEED = 20_000  # the post-evaluation episode drawn in tracks_<variant>.png
 SCENARIOS = {"paper": "ant_aggregation", "cohesion": "ant_aggregation_variant",
-             "formation": "ant_aggregation_formation", "formation_cap": "ant_aggregation_formation_cap"}
+             "formation": "ant_aggregation_formation", "formation_cap": "ant_aggregation_formation_cap",
+             "staged": "ant_aggregation_formation_cap"}
+# Staged weighting: a variant named here evolves under the first stage's fitness (with that
+# variant's keys, so its first --stage-generations generations are exactly that run's) and
+# then under its own scenario's, from the same ES state with the best-so-far forgotten.
+STAGES = {"staged": "paper"}
 COMPONENTS = ("F", "P", "D", "D_wide", "G", "S", "J")
 
 
@@ -179,15 +186,30 @@ def speed(args):
 
 
 # -- reproduce --------------------------------------------------------------------
+def _forget_best(states):
+    """The ES state with its best-so-far sample reset to the centre (fitness scales differ
+    between stages, so a best from the first would outrank every one of the second)."""
+    ss = states.strategy_state
+    ss = struct.replace(ss, best_theta=ss.center, best_fitness=jnp.full_like(ss.best_fitness, -jnp.inf))
+    return struct.replace(states, strategy_state=ss)
+
+
 def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dict:
     from evojax_swarm import experiment
 
     chunk = max(1, min(args.chunk, args.generations))
-    raw = experiment.apply_overrides(experiment.load_scenario(SCENARIOS[variant]), [*args.set, f"chunk={chunk}"])
-    exp = experiment.build(raw)
+
+    def build(v):
+        return experiment.build(experiment.apply_overrides(experiment.load_scenario(SCENARIOS[v]), [*args.set, f"chunk={chunk}"]))
+
+    exp = build(variant)
     trainer, task = exp.trainer, exp.task
+    first = STAGES.get(variant)
+    stage_end = min(args.stage_generations, args.generations) if first else 0
+    first_trainer = build(first).trainer if first else None
     pop = trainer.n_teams * trainer.n_trials
-    keys = jax.random.split(jax.random.key(exp.seed + 1000 * list(SCENARIOS).index(variant)), args.replications)
+    key_of = first or variant
+    keys = jax.random.split(jax.random.key(exp.seed + 1000 * list(SCENARIOS).index(key_of)), args.replications)
     states = trainer.init_many(keys)
     log_path = out_dir / f"generations_{variant}.jsonl"
     state_path = out_dir / f"state_{variant}.npz"
@@ -201,6 +223,9 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
         except checkpoint.CheckpointError as e:
             raise SystemExit(f"--resume: {e} (other --replications or scenario overrides?)") from None
         done, eval_steps = int(meta["generation"]), np.asarray(meta["eval_steps"], float)
+        if first and meta.get("stage_generations", stage_end) != stage_end:
+            raise SystemExit(f"--resume: {state_path} was staged at generation {meta['stage_generations']}, "
+                             f"not --stage-generations {stage_end}")
         if log_path.exists():
             history = [r for r in map(json.loads, log_path.read_text().splitlines()) if r["generation"] <= done]
         print(f"[{variant}] resuming from generation {done} ({state_path})", flush=True)
@@ -214,8 +239,15 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
             print(f"[{variant}] wall-clock budget {budget_s:.0f} s reached after {done} generations", flush=True)
             break
         n = min(chunk, args.generations - done)
+        stage = first if done < stage_end else variant
+        if first and done < stage_end:
+            n = min(n, stage_end - done)
+        elif first and done == stage_end:
+            states = _forget_best(states)  # the second stage starts (also on a resume saved at its start)
+            print(f"[{variant}] generation {done}: {first} fitness -> {variant}'s", flush=True)
         t0 = time.perf_counter()
-        states, metrics = trainer.run_many(states, n)  # one compiled chunk; a shorter last one reuses it
+        # one compiled chunk; a shorter last one reuses it
+        states, metrics = (first_trainer if stage != variant else trainer).run_many(states, n)
         last = time.perf_counter() - t0
         if compile_s is None:
             compile_s = last
@@ -223,7 +255,7 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
             for r in range(args.replications):
                 eval_steps[r] += float(metrics["mean/steps"][r, g]) * pop
                 row = {"variant": variant, "replication": r, "generation": int(metrics["generation"][r, g]),
-                       "eval_steps": int(eval_steps[r])}
+                       "eval_steps": int(eval_steps[r]), **({"stage": stage} if first else {})}
                 for k, v in metrics.items():
                     if k.startswith(("mean/", "best/", "fitness_")) or k in ("best_so_far", "n_nonfinite"):
                         row[k] = float(v[r, g])
@@ -231,12 +263,13 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
                 log.write(json.dumps(row) + "\n")
         log.flush()
         done += n
-        checkpoint.save(state_path, states, {"variant": variant, "generation": done, "eval_steps": eval_steps.tolist()})
+        checkpoint.save(state_path, states, {"variant": variant, "generation": done, "eval_steps": eval_steps.tolist(),
+                                             **({"stage_generations": stage_end} if first else {})})
         gen_rows = [h for h in history if h["generation"] == done]
         print(json.dumps({"variant": variant, "generation": done, "chunk_s": round(last, 2),
                           "elapsed_s": round(time.perf_counter() - t_start, 1),
                           "F_best_mean": round(float(np.mean([h["fitness_best"] for h in gen_rows])), 3),
-                          **{f"mean/{c}": round(float(np.mean([h[f"mean/{c}"] for h in gen_rows])), 4)
+                          **{f"mean/{c}": round(float(np.mean([h.get(f"mean/{c}", np.nan) for h in gen_rows])), 4)
                              for c in COMPONENTS}}), flush=True)
     log.close()
     train_s = time.perf_counter() - t_start
@@ -419,6 +452,8 @@ def main(argv=None):
     r.add_argument("--variants", nargs="+", default=list(SCENARIOS), choices=list(SCENARIOS))
     r.add_argument("--budget-s", type=float, default=1e9, help="wall-clock budget of the evolutions, all variants")
     r.add_argument("--set", nargs="*", default=[], help="scenario overrides, e.g. task.n_steps=200")
+    r.add_argument("--stage-generations", type=int, default=80,
+                   help="staged variants: generations under the first stage's fitness (STAGES)")
     r.add_argument("--resume", action="store_true",
                    help="go on from state_<variant>.npz in --out (saved after every chunk), same arguments")
     r.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "mjx_ants"))

@@ -251,3 +251,29 @@ def test_reproduce_saves_every_chunk_and_resumes(tmp_path):
     bench.main(["compare", *(str(tmp_path / "all" / v) for v in bench.SCENARIOS), "--out", str(tmp_path / "all" / "cmp")])
     rows = [x for x in (tmp_path / "all" / "cmp.md").read_text().splitlines() if x.startswith("| ") and "---" not in x]
     assert [r.split(" | ")[0][2:] for r in rows[1:]] == list(bench.SCENARIOS)
+
+
+def test_reproduce_staged_switches_fitness_and_forgets_best(tmp_path):
+    """A staged variant scores its first generations with eq. 6 and the rest with its own
+    fitness, from the same ES state; the best-so-far of the first stage is forgotten."""
+    import importlib.util
+    import json
+    import pathlib
+
+    path = pathlib.Path(__file__).resolve().parent.parent / "benchmarks" / "mjx_ants.py"
+    spec = importlib.util.spec_from_file_location("mjx_ants_bench_staged", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    tiny = ["--replications", "1", "--chunk", "1", "--post-episodes", "1", "--variants", "staged", "--out",
+            str(tmp_path), "--set", "strategy.n_pairs=1", "task.n_steps=3", "task.n_substeps=1",
+            "task.control_dt=0.004125", "task.kernel_width=1e-6"]  # fmt: skip
+    bench.main(["reproduce", "--generations", "2", "--stage-generations", "1", *tiny])
+    rows = [json.loads(x) for x in (tmp_path / "generations_staged.jsonl").read_text().splitlines()]
+    assert [r["stage"] for r in rows] == ["paper", "staged"]
+    b0, b1 = ({k[5:]: v for k, v in r.items() if k.startswith("best/")} for r in rows)
+    assert b0["F"] == pytest.approx(b0["P"] + b0["D"] + b0["S"] + b0["J"], rel=1e-5)  # eq. 6
+    assert b1["F"] == pytest.approx(b1["PG"] + b1["S"] + b1["J"], rel=1e-5)  # formation_cap
+    assert b1["PG"] < 0.9 * b1["P"]  # the narrow gate below bites even in 3 steps: the stages differ
+    assert rows[1]["best_so_far"] == rows[1]["fitness_best"] < rows[0]["best_so_far"]
+    with pytest.raises(SystemExit, match="staged at generation 1"):
+        bench.main(["reproduce", "--generations", "3", "--stage-generations", "2", "--resume", *tiny])
