@@ -274,6 +274,12 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
     log.close()
     train_s = time.perf_counter() - t_start
 
+    _plot_components(history, out_dir / f"components_{variant}.png", variant)
+    summary = {"variant": variant, "generations": done, "replications": args.replications, "train_s": round(train_s, 1),
+               "first_chunk_s": round(compile_s or 0.0, 1), "eval_steps_mean": float(eval_steps.mean())}
+    if args.post_episodes == 0:  # the evolution only (e.g. a chunk of a run resumed later)
+        return summary
+
     # post-evaluation of each replication's best genome (Table 3: 3 episodes)
     best_theta, best_fit = jax.vmap(trainer.strategy.best)(states.strategy_state)
     post_rows = []
@@ -290,12 +296,10 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
             emit(row, post)
     best_r = int(np.argmax([r["post_fitness_mean"] for r in post_rows]))
     np.save(out_dir / f"best_genome_{variant}.npy", np.asarray(best_theta[best_r]))
-    _plot_components(history, out_dir / f"components_{variant}.png", variant)
     tracks = torso_tracks(task, best_theta[best_r], jax.random.key(TRACKS_SEED))
     np.savez(out_dir / f"tracks_{variant}.npz", xy=tracks[0], alive=tracks[1], replication=best_r)
     plot_tracks({f"{variant}: replication {best_r}": tracks}, out_dir / f"tracks_{variant}.png")
-    return {"variant": variant, "generations": done, "replications": args.replications, "train_s": round(train_s, 1),
-            "first_chunk_s": round(compile_s or 0.0, 1), "post_eval_s": round(post_s, 1), "eval_steps_mean": float(eval_steps.mean()),
+    return {**summary, "post_eval_s": round(post_s, 1),
             "post_fitness_mean": float(np.mean([r["post_fitness_mean"] for r in post_rows])),
             "post_fitness_std": float(np.std([r["post_fitness_mean"] for r in post_rows])),
             **{f"post_{c}_mean": float(np.mean([r[f"post_{c}"] for r in post_rows])) for c in COMPONENTS + ("steps",)}}
@@ -448,7 +452,7 @@ def main(argv=None):
     r.add_argument("--generations", type=int, default=20)
     r.add_argument("--replications", type=int, default=4)
     r.add_argument("--chunk", type=int, default=5, help="generations per compiled call")
-    r.add_argument("--post-episodes", type=int, default=3)
+    r.add_argument("--post-episodes", type=int, default=3, help="per replication's best genome; 0: none")
     r.add_argument("--variants", nargs="+", default=list(SCENARIOS), choices=list(SCENARIOS))
     r.add_argument("--budget-s", type=float, default=1e9, help="wall-clock budget of the evolutions, all variants")
     r.add_argument("--set", nargs="*", default=[], help="scenario overrides, e.g. task.n_steps=200")
@@ -465,6 +469,8 @@ def main(argv=None):
     if not argv or argv[0] not in ("speed", "reproduce", "compare", "-h", "--help"):
         argv = ["speed"] + list(argv)
     args = p.parse_args(argv)
+    if args.command == "reproduce" and (args.post_episodes < 0 or args.stage_generations < 0):
+        p.error("--post-episodes and --stage-generations must be >= 0")
     {"speed": speed, "reproduce": reproduce, "compare": compare}[args.command](args)
 
 

@@ -264,7 +264,7 @@ def test_reproduce_staged_switches_fitness_and_forgets_best(tmp_path):
     spec = importlib.util.spec_from_file_location("mjx_ants_bench_staged", path)
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
-    tiny = ["--replications", "1", "--chunk", "1", "--post-episodes", "1", "--variants", "staged", "--out",
+    tiny = ["--replications", "1", "--chunk", "1", "--post-episodes", "0", "--variants", "staged", "--out",
             str(tmp_path), "--set", "strategy.n_pairs=1", "task.n_steps=3", "task.n_substeps=1",
             "task.control_dt=0.004125", "task.kernel_width=1e-6"]  # fmt: skip
     bench.main(["reproduce", "--generations", "2", "--stage-generations", "1", *tiny])
@@ -277,3 +277,4 @@ def test_reproduce_staged_switches_fitness_and_forgets_best(tmp_path):
     assert rows[1]["best_so_far"] == rows[1]["fitness_best"] < rows[0]["best_so_far"]
     with pytest.raises(SystemExit, match="staged at generation 1"):
         bench.main(["reproduce", "--generations", "3", "--stage-generations", "2", "--resume", *tiny])
+    assert not list(tmp_path.glob("post_*")) and not list(tmp_path.glob("tracks_*"))  # --post-episodes 0
