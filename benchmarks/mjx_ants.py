@@ -14,9 +14,10 @@ times the previous default):
 
 ``reproduce`` runs OpenAI-ES on each ``--variants`` fitness (``SCENARIOS``: ``paper``,
 eq. 6, ``scenarios/ant_aggregation.toml``; ours: ``cohesion``, ``formation`` and
-``formation_cap``, ``ant_aggregation_{variant,formation,formation_cap}.toml``, and
-``staged``: eq. 6 for ``--stage-generations`` generations, then ``formation_cap`` from the
-same ES state; all five by default) for ``--generations`` generations and
+``formation_cap``, ``formation_net``,
+``ant_aggregation_{variant,formation,formation_cap,formation_net}.toml``, and ``staged``:
+eq. 6 for ``--stage-generations`` generations, then ``formation_cap`` from the same ES
+state; all six by default) for ``--generations`` generations and
 ``--replications`` vmapped replications, post-evaluates every replication's best
 genome over 3 episodes, and writes into ``--out``: ``generations_<variant>.jsonl``
 (one line per generation and replication, every fitness component, appended after
@@ -67,7 +68,7 @@ GPU_BATCHES = (1, 64, 256, 1024, 4096)
 TRACKS_SEED = 20_000  # the post-evaluation episode drawn in tracks_<variant>.png
 SCENARIOS = {"paper": "ant_aggregation", "cohesion": "ant_aggregation_variant",
              "formation": "ant_aggregation_formation", "formation_cap": "ant_aggregation_formation_cap",
-             "staged": "ant_aggregation_formation_cap"}
+             "formation_net": "ant_aggregation_formation_net", "staged": "ant_aggregation_formation_cap"}
 # Staged weighting: a variant named here evolves under the first stage's fitness (with that
 # variant's keys, so its first --stage-generations generations are exactly that run's) and
 # then under its own scenario's, from the same ES state with the best-so-far forgotten.

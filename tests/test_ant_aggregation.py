@@ -133,6 +133,13 @@ def test_fitness_components_on_a_scripted_step():
     formation = AntAggregation(n_agents=3, fitness_variant="formation", **FAST)
     r_g = {**{k: jnp.asarray(v) for k, v in r.items()}, "G": jnp.asarray(g)}
     np.testing.assert_allclose(formation.step_fitness(r_g), r["P"] * g + r["S"] + r["J"], rtol=1e-5)
+    net = AntAggregation(n_agents=3, fitness_variant="formation", gate_max=1.0, gate_penalty=True, **FAST)
+    g_net = np.array([0.5, 0.8, 1.0])  # ants 0 and 1 (the ones with joints at a limit) scattered
+    r_c = {**r_g, "G": jnp.asarray(g_net)}
+    np.testing.assert_allclose(net.step_fitness(r_c), (r["P"] + r["J"]) * g_net + r["S"], rtol=1e-5)
+    assert not np.allclose(net.step_fitness(r_c), capped.step_fitness(r_c))  # J gated: a different F
+    with pytest.raises(ValueError, match="gate_penalty"):
+        AntAggregation(gate_penalty=True)
     # eq. 5 on the 2 m start cross is numerically zero; the centre of a 1.5 m cross gets 1
     cross = jnp.asarray(ants.cross_formation(2.0))
     big = AntAggregation(**FAST)
@@ -143,10 +150,12 @@ def test_fitness_components_on_a_scripted_step():
 
 @pytest.mark.parametrize("scenario, variant, gate_max", [
     ("ant_aggregation", "paper", math.inf), ("ant_aggregation_variant", "cohesion", math.inf),
-    ("ant_aggregation_formation", "formation", math.inf), ("ant_aggregation_formation_cap", "formation", 1.0)])
+    ("ant_aggregation_formation", "formation", math.inf), ("ant_aggregation_formation_cap", "formation", 1.0),
+    ("ant_aggregation_formation_net", "formation", 1.0)])
 def test_fitness_variant_scenarios(scenario, variant, gate_max):
     task = build(load_scenario(scenario)).task
     assert (task.fitness_variant, task.gate_max, task.kernel_width) == (variant, gate_max, 0.5)
+    assert task.gate_penalty == scenario.endswith("_net")
 
 
 def test_a_fall_masks_the_rest_of_the_episode():

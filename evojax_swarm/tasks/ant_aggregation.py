@@ -113,9 +113,19 @@ lunges that end in a fall after ~100-250 steps, where under eq. 6 the best of a
 generation walks all 1000 steps (P > 500) in 39 of 80 generations from the 10th.
 A gate that shrinks the locomotion pay while the early gaits still scatter the
 ants makes a long walk worth less, against the per-step penalty J, than a short
-lunge; eq. 6's sum is immune to that. What this
-points to (not tried): a gate that starts after locomotion has evolved (staged
-weighting over generations), or J paid only while the gate is open.
+lunge; eq. 6's sum is immune to that.
+
+Two answers to that (ours, third attempt). ``gate_penalty = true`` (scenario
+``ant_aggregation_formation_net``, with ``gate_max = 1``) gates J with P::
+
+    F_net = (1/N) sum_i (G_i * (P_i + J_i) + S_i)
+
+so a gait that earns more than its joint-limit penalty (P + J > 0 per step; an
+evolved eq. 6 walker has P ~ 0.9 and J ~ -0.37) is worth walking for however far
+it scatters the swarm, while keeping the formation still scales its net pay.
+``benchmarks/mjx_ants.py``'s ``staged`` variant instead evolves under eq. 6 first
+and switches to ``formation_cap`` after ``--stage-generations`` generations, from
+the same ES state. Their CPU runs are in ``benchmarks/results/README.md``.
 """
 
 from __future__ import annotations
@@ -194,6 +204,7 @@ class AntAggregation(EpisodeTask):
     fitness_variant: str = "paper"
     kernel_width: float = 0.5  # m: the "cohesion" and "formation" variants' kernel
     gate_max: float = math.inf  # "formation": G capped here (1: scattering costs, tightening earns nothing)
+    gate_penalty: bool = False  # gated variants: J is gated with P, F = G (P + J) + S
     progress: str = "displacement"
     ant_contacts: bool = True
     max_ant_pairs: int = 8  # ant-ant geom pairs kept per geom-type group (MJX broad phase)
@@ -216,6 +227,8 @@ class AntAggregation(EpisodeTask):
             raise ValueError(f"n_substeps must be >= 1, got {self.n_substeps}")
         if self.control_dt <= 0 or self.kernel_width <= 0 or self.kernel_rate <= 0:
             raise ValueError("control_dt, kernel_width and kernel_rate must be > 0")
+        if self.gate_penalty and self.fitness_variant == "paper":
+            raise ValueError("gate_penalty gates J with P: it needs a gated fitness_variant (cohesion, formation)")
         if not self.gate_max >= 1.0:
             raise ValueError(f"gate_max must be >= 1 (G = 1 at the start), got {self.gate_max}")
         if len(self.target) != 2:
@@ -350,7 +363,7 @@ class AntAggregation(EpisodeTask):
         if self.fitness_variant == "paper":
             return r["P"] + r["D"] + r["S"] + r["J"]
         gate = r["D_wide"] if self.fitness_variant == "cohesion" else r["G"]
-        return r["P"] * gate + r["S"] + r["J"]
+        return (r["P"] + r["J"]) * gate + r["S"] if self.gate_penalty else r["P"] * gate + r["S"] + r["J"]
 
     def init_score(self, world: AntWorld):
         zero = jnp.zeros(self.n_agents, jnp.float32)
