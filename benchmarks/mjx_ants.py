@@ -48,6 +48,7 @@ import os
 import platform
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import jax
@@ -340,8 +341,11 @@ def _plot_components(history: list[dict], path: Path, variant: str) -> None:
     for ax, c in zip(axes, COMPONENTS):
         for which, color in (("best", "tab:red"), ("mean", "tab:blue")):
             gens, table = _by_replication(history, f"{which}/{c}")
-            ax.plot(gens, np.nanmean(table, 0), color=color, label=f"{which} of generation")
-            ax.fill_between(gens, np.nanmin(table, 0), np.nanmax(table, 0), color=color, alpha=0.15, lw=0)
+            with warnings.catch_warnings():  # all-NaN columns: generations before a component was logged
+                warnings.simplefilter("ignore", RuntimeWarning)
+                lo, mid, hi = np.nanmin(table, 0), np.nanmean(table, 0), np.nanmax(table, 0)
+            ax.plot(gens, mid, color=color, label=f"{which} of generation")
+            ax.fill_between(gens, lo, hi, color=color, alpha=0.15, lw=0)
         ax.set_title(c)
         ax.set_xlabel("generation")
         ax.grid(alpha=0.3)
@@ -390,7 +394,9 @@ def compare(args):
             best = _by_replication(hist, f"best/{c}")[1]
             if np.isnan(best).all():  # a component this variant's run did not log
                 continue
-            ax.plot(steps.mean(0), np.nanmean(best, 0), color=color, label=f"{v} ({len(steps)} repl.)")
+            with warnings.catch_warnings():  # all-NaN columns: a staged run's first stage has no G
+                warnings.simplefilter("ignore", RuntimeWarning)
+                ax.plot(steps.mean(0), np.nanmean(best, 0), color=color, label=f"{v} ({len(steps)} repl.)")
             ax.set_title(f"{c} (best of generation)", fontsize=9)
             ax.set_xlabel("evaluation steps")
             ax.grid(alpha=0.3)

@@ -125,7 +125,11 @@ evolved eq. 6 walker has P ~ 0.9 and J ~ -0.37) is worth walking for however far
 it scatters the swarm, while keeping the formation still scales its net pay.
 ``benchmarks/mjx_ants.py``'s ``staged`` variant instead evolves under eq. 6 first
 and switches to ``formation_cap`` after ``--stage-generations`` generations, from
-the same ES state. Their CPU runs are in ``benchmarks/results/README.md``.
+the same ES state. On the CPU (one replication each, ``benchmarks/results/README.md``)
+``formation_net`` learned to walk, faster than eq. 6 (the best of a generation walked
+all 1000 steps in 44 of 60 generations), but its ants scattered about as fast as
+eq. 6's; ``staged`` lost its eq. 6 walk within a few generations of the switch and
+settled on formation_cap's lunges.
 """
 
 from __future__ import annotations
