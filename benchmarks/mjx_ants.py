@@ -241,15 +241,15 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
             print(f"[{variant}] wall-clock budget {budget_s:.0f} s reached after {done} generations", flush=True)
             break
         n = min(chunk, args.generations - done)
-        stage = first if done < stage_end else variant
-        if first and done < stage_end:
+        stage = first if done < stage_end else variant  # stage_end is 0 without a first stage
+        if stage != variant:
             n = min(n, stage_end - done)
         elif first and done == stage_end:
             states = _forget_best(states)  # the second stage starts (also on a resume saved at its start)
             print(f"[{variant}] generation {done}: {first} fitness -> {variant}'s", flush=True)
         t0 = time.perf_counter()
         # one compiled chunk; a shorter last one reuses it
-        states, metrics = (first_trainer if stage != variant else trainer).run_many(states, n)
+        states, metrics = (trainer if stage == variant else first_trainer).run_many(states, n)
         last = time.perf_counter() - t0
         if compile_s is None:
             compile_s = last

@@ -217,21 +217,33 @@ def test_one_generation_compiles_once_and_a_fall_freezes_the_world():
     np.testing.assert_array_equal(np.asarray(traj.data.qpos[1:]), np.broadcast_to(traj.data.qpos[0], traj.data.qpos[1:].shape))
 
 
-def test_reproduce_saves_every_chunk_and_resumes(tmp_path):
-    """The benchmark's evolution goes on from its saved state instead of starting over."""
+def _ants_benchmark():
+    """``benchmarks/mjx_ants.py`` as a module (it is a script, not part of the package)."""
     import importlib.util
-    import json
     import pathlib
-
-    from evojax_swarm.io import checkpoint
 
     path = pathlib.Path(__file__).resolve().parent.parent / "benchmarks" / "mjx_ants.py"
     spec = importlib.util.spec_from_file_location("mjx_ants_bench", path)
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
-    tiny = ["--replications", "1", "--chunk", "1", "--post-episodes", "1", "--variants", "paper", "--out",
-            str(tmp_path), "--set", "strategy.n_pairs=1", "task.n_steps=3", "task.n_substeps=1",
-            "task.control_dt=0.004125"]  # fmt: skip
+    return bench
+
+
+def _tiny_reproduce(out, variant, post_episodes, extra_set=()):
+    """``reproduce`` arguments for one replication of a 1-pair ES on 3-step episodes."""
+    return ["--replications", "1", "--chunk", "1", "--post-episodes", str(post_episodes), "--variants", variant,
+            "--out", str(out), "--set", "strategy.n_pairs=1", "task.n_steps=3", "task.n_substeps=1",
+            "task.control_dt=0.004125", *extra_set]  # fmt: skip
+
+
+def test_reproduce_saves_every_chunk_and_resumes(tmp_path):
+    """The benchmark's evolution goes on from its saved state instead of starting over."""
+    import json
+
+    from evojax_swarm.io import checkpoint
+
+    bench = _ants_benchmark()
+    tiny = _tiny_reproduce(tmp_path, "paper", post_episodes=1)
     log = tmp_path / "generations_paper.jsonl"
     bench.main(["reproduce", "--generations", "1", *tiny])
     first = json.loads(log.read_text())
@@ -265,17 +277,10 @@ def test_reproduce_saves_every_chunk_and_resumes(tmp_path):
 def test_reproduce_staged_switches_fitness_and_forgets_best(tmp_path):
     """A staged variant scores its first generations with eq. 6 and the rest with its own
     fitness, from the same ES state; the best-so-far of the first stage is forgotten."""
-    import importlib.util
     import json
-    import pathlib
 
-    path = pathlib.Path(__file__).resolve().parent.parent / "benchmarks" / "mjx_ants.py"
-    spec = importlib.util.spec_from_file_location("mjx_ants_bench_staged", path)
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
-    tiny = ["--replications", "1", "--chunk", "1", "--post-episodes", "0", "--variants", "staged", "--out",
-            str(tmp_path), "--set", "strategy.n_pairs=1", "task.n_steps=3", "task.n_substeps=1",
-            "task.control_dt=0.004125", "task.kernel_width=1e-6"]  # fmt: skip
+    bench = _ants_benchmark()
+    tiny = _tiny_reproduce(tmp_path, "staged", post_episodes=0, extra_set=("task.kernel_width=1e-6",))
     bench.main(["reproduce", "--generations", "2", "--stage-generations", "1", *tiny])
     rows = [json.loads(x) for x in (tmp_path / "generations_staged.jsonl").read_text().splitlines()]
     assert [r["stage"] for r in rows] == ["paper", "staged"]
