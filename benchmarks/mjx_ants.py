@@ -69,7 +69,8 @@ GPU_BATCHES = (1, 64, 256, 1024, 4096)
 TRACKS_SEED = 20_000  # the post-evaluation episode drawn in tracks_<variant>.png
 SCENARIOS = {"paper": "ant_aggregation", "cohesion": "ant_aggregation_variant",
              "formation": "ant_aggregation_formation", "formation_cap": "ant_aggregation_formation_cap",
-             "formation_net": "ant_aggregation_formation_net", "staged": "ant_aggregation_formation_cap"}
+             "formation_net": "ant_aggregation_formation_net", "staged": "ant_aggregation_formation_cap",
+             "rendezvous": "ant_aggregation_rendezvous", "rendezvous_eq6": "ant_aggregation_rendezvous_eq6"}
 # Staged weighting: a variant named here evolves under the first stage's fitness (with that
 # variant's keys, so its first --stage-generations generations are exactly that run's) and
 # then under its own scenario's, from the same ES state with the best-so-far forgotten.

@@ -138,8 +138,17 @@ def test_fitness_components_on_a_scripted_step():
     r_c = {**r_g, "G": jnp.asarray(g_net)}
     np.testing.assert_allclose(net.step_fitness(r_c), (r["P"] + r["J"]) * g_net + r["S"], rtol=1e-5)
     assert not np.allclose(net.step_fitness(r_c), capped.step_fitness(r_c))  # J gated: a different F
-    with pytest.raises(ValueError, match="gate_penalty"):
-        AntAggregation(gate_penalty=True)
+    # progress towards a shared waypoint (AntBullet's reading): ant 0 gains 10 - |(9.97, -0.04)| on it
+    toward = AntAggregation(n_agents=3, target=(10.0, 0.0), progress="target", **FAST)
+    p_t = np.asarray(toward.step_rewards(xy, new_xy, motors, joints)["P"])
+    np.testing.assert_allclose(p_t, [(10.0 - math.hypot(9.97, -0.04)) / dt, 0, 0], rtol=1e-4)
+    assert p_t[0] < 0.65 * r["P"][0]  # the 4 cm sideways earn nothing
+    wide = AntAggregation(n_agents=3, fitness_variant="wide", **FAST)  # eq. 6 with eq. 5's kernel widened
+    np.testing.assert_allclose(wide.step_fitness(r_c), r["P"] + r["D_wide"] + r["S"] + r["J"], rtol=1e-6)
+    assert not np.allclose(wide.step_fitness(r_c), f_paper)
+    for v in ("paper", "wide"):
+        with pytest.raises(ValueError, match="gate_penalty"):
+            AntAggregation(fitness_variant=v, gate_penalty=True)
     # eq. 5 on the 2 m start cross is numerically zero; the centre of a 1.5 m cross gets 1
     cross = jnp.asarray(ants.cross_formation(2.0))
     big = AntAggregation(**FAST)
@@ -151,11 +160,14 @@ def test_fitness_components_on_a_scripted_step():
 @pytest.mark.parametrize("scenario, variant, gate_max", [
     ("ant_aggregation", "paper", math.inf), ("ant_aggregation_variant", "cohesion", math.inf),
     ("ant_aggregation_formation", "formation", math.inf), ("ant_aggregation_formation_cap", "formation", 1.0),
-    ("ant_aggregation_formation_net", "formation", 1.0)])
+    ("ant_aggregation_formation_net", "formation", 1.0), ("ant_aggregation_rendezvous", "wide", math.inf),
+    ("ant_aggregation_rendezvous_eq6", "paper", math.inf)])
 def test_fitness_variant_scenarios(scenario, variant, gate_max):
     task = build(load_scenario(scenario)).task
     assert (task.fitness_variant, task.gate_max, task.kernel_width) == (variant, gate_max, 0.5)
     assert task.gate_penalty == scenario.endswith("_net")
+    rendezvous = "rendezvous" in scenario  # a shared waypoint 10 m ahead, progress towards it
+    assert (task.target, task.progress) == (((10.0, 0.0), "target") if rendezvous else ((1000.0, 0.0), "displacement"))
 
 
 def test_a_fall_masks_the_rest_of_the_episode():

@@ -154,7 +154,7 @@ Array = jax.Array
 
 __all__ = ["AntAggregation", "AntWorld", "torso_tracks", "quat_to_rpy", "FITNESS_VARIANTS"]
 
-FITNESS_VARIANTS = ("paper", "cohesion", "formation")
+FITNESS_VARIANTS = ("paper", "cohesion", "formation", "wide")
 PROGRESS = ("displacement", "target")
 OBS_DIM = 28
 
@@ -206,7 +206,7 @@ class AntAggregation(EpisodeTask):
     target_distance: float = 1.5  # m (eq. 5)
     kernel_rate: float = 100.0  # 1/m (eq. 5)
     fitness_variant: str = "paper"
-    kernel_width: float = 0.5  # m: the "cohesion" and "formation" variants' kernel
+    kernel_width: float = 0.5  # m: the "cohesion", "formation" and "wide" variants' kernel
     gate_max: float = math.inf  # "formation": G capped here (1: scattering costs, tightening earns nothing)
     gate_penalty: bool = False  # gated variants: J is gated with P, F = G (P + J) + S
     progress: str = "displacement"
@@ -231,7 +231,7 @@ class AntAggregation(EpisodeTask):
             raise ValueError(f"n_substeps must be >= 1, got {self.n_substeps}")
         if self.control_dt <= 0 or self.kernel_width <= 0 or self.kernel_rate <= 0:
             raise ValueError("control_dt, kernel_width and kernel_rate must be > 0")
-        if self.gate_penalty and self.fitness_variant == "paper":
+        if self.gate_penalty and self.fitness_variant in ("paper", "wide"):
             raise ValueError("gate_penalty gates J with P: it needs a gated fitness_variant (cohesion, formation)")
         if not self.gate_max >= 1.0:
             raise ValueError(f"gate_max must be >= 1 (G = 1 at the start), got {self.gate_max}")
@@ -366,6 +366,8 @@ class AntAggregation(EpisodeTask):
         """F per ant for one step: eq. 6's summand, or a variant's."""
         if self.fitness_variant == "paper":
             return r["P"] + r["D"] + r["S"] + r["J"]
+        if self.fitness_variant == "wide":
+            return r["P"] + r["D_wide"] + r["S"] + r["J"]
         gate = r["D_wide"] if self.fitness_variant == "cohesion" else r["G"]
         return (r["P"] + r["J"]) * gate + r["S"] if self.gate_penalty else r["P"] * gate + r["S"] + r["J"]
 
