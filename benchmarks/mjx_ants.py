@@ -17,7 +17,9 @@ eq. 6, ``scenarios/ant_aggregation.toml``; ours: ``cohesion``, ``formation`` and
 ``formation_cap``, ``formation_net``,
 ``ant_aggregation_{variant,formation,formation_cap,formation_net}.toml``, and ``staged``:
 eq. 6 for ``--stage-generations`` generations, then ``formation_cap`` from the same ES
-state; all six by default) for ``--generations`` generations and
+state; ``rendezvous``, a shared waypoint 10 m ahead with eq. 5's kernel widened,
+``ant_aggregation_rendezvous.toml``, its control ``rendezvous_eq6`` under eq. 6, and
+``staged_rendezvous``: eq. 6 first, then ``rendezvous``; all nine by default) for ``--generations`` generations and
 ``--replications`` vmapped replications, post-evaluates every replication's best
 genome over 3 episodes, and writes into ``--out``: ``generations_<variant>.jsonl``
 (one line per generation and replication, every fitness component, appended after
@@ -70,11 +72,12 @@ TRACKS_SEED = 20_000  # the post-evaluation episode drawn in tracks_<variant>.pn
 SCENARIOS = {"paper": "ant_aggregation", "cohesion": "ant_aggregation_variant",
              "formation": "ant_aggregation_formation", "formation_cap": "ant_aggregation_formation_cap",
              "formation_net": "ant_aggregation_formation_net", "staged": "ant_aggregation_formation_cap",
-             "rendezvous": "ant_aggregation_rendezvous", "rendezvous_eq6": "ant_aggregation_rendezvous_eq6"}
+             "rendezvous": "ant_aggregation_rendezvous", "rendezvous_eq6": "ant_aggregation_rendezvous_eq6",
+             "staged_rendezvous": "ant_aggregation_rendezvous"}
 # Staged weighting: a variant named here evolves under the first stage's fitness (with that
 # variant's keys, so its first --stage-generations generations are exactly that run's) and
 # then under its own scenario's, from the same ES state with the best-so-far forgotten.
-STAGES = {"staged": "paper"}
+STAGES = {"staged": "paper", "staged_rendezvous": "paper"}
 COMPONENTS = ("F", "P", "D", "D_wide", "G", "S", "J")
 
 

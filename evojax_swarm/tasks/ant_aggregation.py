@@ -130,6 +130,25 @@ the same ES state. On the CPU (one replication each, ``benchmarks/results/README
 all 1000 steps in 44 of 60 generations), but its ants scattered about as fast as
 eq. 6's; ``staged`` lost its eq. 6 walk within a few generations of the switch and
 settled on formation_cap's lunges.
+
+Fourth attempt (ours): the sensors, not the kernel. Table 2 gives an ant no sensor
+of its mates, and the one input that depends on where an ant stands, the bearing
+to the target, is the same for all five when the target is AntBullet's, 1000 m
+away: the ants 4 m apart across the cross see it 0.004 rad apart, under the
+U(-0.1, 0.1) input noise. One genome cloned on five ants that see the same inputs
+walks five parallel courses at best, whatever the fitness pays for. Scenario
+``ant_aggregation_rendezvous`` puts a shared waypoint 10 m ahead of the cross
+(``target = (10, 0)``), rewards progress towards it (``progress = "target"``), and
+adds eq. 5's kernel widened from 1 cm to ``kernel_width`` = 50 cm
+(``fitness_variant = "wide"``)::
+
+    F_wide = (1/N) sum_i (P_i + D_wide_i + S_i + J_i),   D_wide_i = exp(-dev_i / w)
+
+Now the outer ants see the waypoint up to atan(2 / 10) = 0.2 rad off the centre
+ant's bearing, so steering at it makes the courses converge while the swarm walks;
+D_wide (0.12 per step on the start cross, up to ~0.6 for a tight group) pays for
+staying together, alive, once there. ``ant_aggregation_rendezvous_eq6`` is the
+control: the same waypoint under eq. 6's 1 cm kernel.
 """
 
 from __future__ import annotations
