@@ -19,7 +19,7 @@ eq. 6, ``scenarios/ant_aggregation.toml``; ours: ``cohesion``, ``formation`` and
 eq. 6 for ``--stage-generations`` generations, then ``formation_cap`` from the same ES
 state; ``rendezvous``, a shared waypoint 10 m ahead with eq. 5's kernel widened,
 ``ant_aggregation_rendezvous.toml``, its control ``rendezvous_eq6`` under eq. 6, and
-``staged_rendezvous``: eq. 6 first, then ``rendezvous``; all nine by default) for ``--generations`` generations and
+``staged_rendezvous``: ``formation_net`` first, then ``rendezvous``; all nine by default) for ``--generations`` generations and
 ``--replications`` vmapped replications, post-evaluates every replication's best
 genome over 3 episodes, and writes into ``--out``: ``generations_<variant>.jsonl``
 (one line per generation and replication, every fitness component, appended after
@@ -77,7 +77,7 @@ SCENARIOS = {"paper": "ant_aggregation", "cohesion": "ant_aggregation_variant",
 # Staged weighting: a variant named here evolves under the first stage's fitness (with that
 # variant's keys, so its first --stage-generations generations are exactly that run's) and
 # then under its own scenario's, from the same ES state with the best-so-far forgotten.
-STAGES = {"staged": "paper", "staged_rendezvous": "paper"}
+STAGES = {"staged": "paper", "staged_rendezvous": "formation_net"}
 COMPONENTS = ("F", "P", "D", "D_wide", "G", "S", "J")
 
 
@@ -394,7 +394,10 @@ def compare(args):
     for (v, d), color in zip(found.items(), plt.rcParams["axes.prop_cycle"].by_key()["color"]):
         hist = [json.loads(x) for x in (d / f"generations_{v}.jsonl").read_text().splitlines()]
         gens, steps = _by_replication(hist, "eval_steps")
+        own = min((h["generation"] for h in hist if h.get("stage") == v), default=None)  # a staged run's switch
         for ax, c in zip(axes, COMPONENTS):
+            if own is not None and own > gens[0]:  # dotted: where the staged run's own fitness starts
+                ax.axvline(steps[:, gens.index(own)].mean(), color=color, lw=0.8, ls=":")
             best = _by_replication(hist, f"best/{c}")[1]
             if np.isnan(best).all():  # a component this variant's run did not log
                 continue

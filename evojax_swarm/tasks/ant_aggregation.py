@@ -148,7 +148,11 @@ Now the outer ants see the waypoint up to atan(2 / 10) = 0.2 rad off the centre
 ant's bearing, so steering at it makes the courses converge while the swarm walks;
 D_wide (0.12 per step on the start cross, up to ~0.6 for a tight group) pays for
 staying together, alive, once there. ``ant_aggregation_rendezvous_eq6`` is the
-control: the same waypoint under eq. 6's 1 cm kernel.
+control: the same waypoint under eq. 6's 1 cm kernel. On the CPU (one replication
+each, ``benchmarks/results/README.md``) both settled on lunges towards the waypoint
+that fall after ~100 steps, and so did a run staged from the formation_net walker:
+the bearing is used, but no walk that survives being steered evolved in 50-115
+generations.
 """
 
 from __future__ import annotations
