@@ -19,8 +19,8 @@ eq. 6, ``scenarios/ant_aggregation.toml``; ours: ``cohesion``, ``formation`` and
 eq. 6 for ``--stage-generations`` generations, then ``formation_cap`` from the same ES
 state; ``rendezvous``, a shared waypoint 10 m ahead with eq. 5's kernel widened,
 ``ant_aggregation_rendezvous.toml``, its control ``rendezvous_eq6`` under eq. 6, and
-``staged_rendezvous``: ``formation_net`` first, then ``rendezvous``; all nine by default) for ``--generations`` generations and
-``--replications`` vmapped replications, post-evaluates every replication's best
+``staged_rendezvous``: ``formation_net`` first, then ``rendezvous``; all nine by
+default) for ``--generations`` generations and ``--replications`` vmapped replications, post-evaluates every replication's best
 genome over 3 episodes, and writes into ``--out``: ``generations_<variant>.jsonl``
 (one line per generation and replication, every fitness component, appended after
 each chunk), ``post_<variant>.jsonl``, ``components_<variant>.png`` (Fig. 3) and
