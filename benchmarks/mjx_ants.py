@@ -19,8 +19,10 @@ eq. 6, ``scenarios/ant_aggregation.toml``; ours: ``cohesion``, ``formation`` and
 eq. 6 for ``--stage-generations`` generations, then ``formation_cap`` from the same ES
 state; ``rendezvous``, a shared waypoint 10 m ahead with eq. 5's kernel widened,
 ``ant_aggregation_rendezvous.toml``, its control ``rendezvous_eq6`` under eq. 6, and
-``staged_rendezvous``: ``formation_net`` first, then ``rendezvous``; all nine by
-default) for ``--generations`` generations and ``--replications`` vmapped replications, post-evaluates every replication's best
+``staged_rendezvous``: ``formation_net`` first, then ``rendezvous``; ``mates``, each
+ant also sensing the range and bearing of its mates' centroid, under eq. 6 with the
+widened kernel, ``ant_aggregation_mates.toml``, and its blind control ``wide``; all
+eleven by default) for ``--generations`` generations and ``--replications`` vmapped replications, post-evaluates every replication's best
 genome over 3 episodes, and writes into ``--out``: ``generations_<variant>.jsonl``
 (one line per generation and replication, every fitness component, appended after
 each chunk), ``post_<variant>.jsonl``, ``components_<variant>.png`` (Fig. 3) and
@@ -73,12 +75,16 @@ SCENARIOS = {"paper": "ant_aggregation", "cohesion": "ant_aggregation_variant",
              "formation": "ant_aggregation_formation", "formation_cap": "ant_aggregation_formation_cap",
              "formation_net": "ant_aggregation_formation_net", "staged": "ant_aggregation_formation_cap",
              "rendezvous": "ant_aggregation_rendezvous", "rendezvous_eq6": "ant_aggregation_rendezvous_eq6",
-             "staged_rendezvous": "ant_aggregation_rendezvous"}
+             "staged_rendezvous": "ant_aggregation_rendezvous", "mates": "ant_aggregation_mates",
+             "wide": "ant_aggregation_mates"}
+# Variants that are another's scenario with overrides (before --set): "wide" is "mates" blind.
+OVERRIDES = {"wide": ["task.mate_sensor=false"]}
 # Staged weighting: a variant named here evolves under the first stage's fitness (with that
 # variant's keys, so its first --stage-generations generations are exactly that run's) and
 # then under its own scenario's, from the same ES state with the best-so-far forgotten.
 STAGES = {"staged": "paper", "staged_rendezvous": "formation_net"}
 COMPONENTS = ("F", "P", "D", "D_wide", "G", "S", "J")
+GROUP = ("travel", "spread")  # logged, not scored: the swarm centre's travel, the end's mean pair distance
 
 
 def emit(record: dict, out=None) -> None:
@@ -206,7 +212,8 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
     chunk = max(1, min(args.chunk, args.generations))
 
     def build(v):
-        return experiment.build(experiment.apply_overrides(experiment.load_scenario(SCENARIOS[v]), [*args.set, f"chunk={chunk}"]))
+        overrides = [*OVERRIDES.get(v, []), *args.set, f"chunk={chunk}"]
+        return experiment.build(experiment.apply_overrides(experiment.load_scenario(SCENARIOS[v]), overrides))
 
     exp = build(variant)
     trainer, task = exp.trainer, exp.task
@@ -276,7 +283,7 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
                           "elapsed_s": round(time.perf_counter() - t_start, 1),
                           "F_best_mean": round(float(np.mean([h["fitness_best"] for h in gen_rows])), 3),
                           **{f"mean/{c}": round(float(np.mean([h.get(f"mean/{c}", np.nan) for h in gen_rows])), 4)
-                             for c in COMPONENTS}}), flush=True)
+                             for c in COMPONENTS + GROUP}}), flush=True)
     log.close()
     train_s = time.perf_counter() - t_start
 
@@ -308,7 +315,7 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
     return {**summary, "post_eval_s": round(post_s, 1),
             "post_fitness_mean": float(np.mean([r["post_fitness_mean"] for r in post_rows])),
             "post_fitness_std": float(np.std([r["post_fitness_mean"] for r in post_rows])),
-            **{f"post_{c}_mean": float(np.mean([r[f"post_{c}"] for r in post_rows])) for c in COMPONENTS + ("steps",)}}
+            **{f"post_{c}_mean": float(np.mean([r[f"post_{c}"] for r in post_rows])) for c in COMPONENTS + GROUP + ("steps",)}}
 
 
 def track_spread(xy: np.ndarray, alive: np.ndarray) -> tuple[float, float]:
@@ -416,7 +423,7 @@ def compare(args):
             spread = track_spread(z["xy"], z["alive"])
         rows.append([v, len(steps), gens[-1], float(steps[:, -1].mean())]
                     + [float(np.mean([p.get(f"post_{c}", np.nan) for p in post])) if post else float("nan")
-                       for c in COMPONENTS + ("steps",)] + list(spread))
+                       for c in COMPONENTS + ("steps",) + GROUP] + list(spread))
     axes[0].legend(fontsize=7)
     fig.suptitle("fitness components of each fitness variant (mean over replications)", fontsize=9)
     fig.tight_layout()
@@ -425,12 +432,15 @@ def compare(args):
     if runs:
         plot_tracks(runs, f"{out}_tracks.png")
     header = ["variant", "replications", "generations", "evaluation steps"] + [
-        f"post {c}" for c in COMPONENTS + ("steps",)] + ["spread at start (m)", "spread at end (m)"]
+        f"post {c}" for c in COMPONENTS + ("steps",)] + ["post travel (m)", "post spread (m)",
+                                                         "spread at start (m)", "spread at end (m)"]
     table = markdown_table(header, rows)
     Path(f"{out}.md").write_text(
-        f"Post-evaluation means over replications ({args.dirs}); per-ant sums over an episode. Spread: mean "
-        f"distance between two ants in the drawn episode (tracks_<variant>.npz), at its first and last live "
-        f"frame (the 2 m start cross: 2.73 m; eq. 5's target: 1.5 m).\n\n{table}\n")
+        f"Post-evaluation means over replications ({args.dirs}); per-ant sums over an episode. Post travel: "
+        f"how far the swarm's centre got; post spread: the mean distance between two ants where the episode "
+        f"ended (NaN: a run from before they were logged). Spread at start / end: the same in the drawn "
+        f"episode (tracks_<variant>.npz), at its first and last live frame (the 2 m start cross: 2.73 m; "
+        f"eq. 5's target: 1.5 m).\n\n{table}\n")
     print(table)
 
 

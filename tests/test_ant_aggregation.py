@@ -69,7 +69,7 @@ def test_observation_on_a_hand_set_pose():
     sw, d = _hand_pose()
     data = mjx.put_data(sw.model, d)
     world = AntWorld(data=data, z_init=jnp.full(5, 0.5), xy=task.ant_xy(data), alive=jnp.array(True),
-                     deviation0=jnp.zeros(5))
+                     deviation0=jnp.zeros(5), xy0=task.ant_xy(data))
     obs = np.asarray(jax.jit(task.sensors)(world))
     assert obs.shape == (5, 28)
     o = obs[0]
@@ -98,6 +98,28 @@ def test_observation_on_a_hand_set_pose():
     # the noise stays within U(-0.1, 0.1)
     noisy = np.asarray(task.observe(jax.random.key(0), world))
     assert np.all(np.abs(noisy - obs) <= 0.1 + 1e-6) and np.any(noisy != obs)
+
+
+def test_mate_sensor_on_a_hand_set_pose():
+    """Inputs 28-30 (ours): the bearing of the mates' centroid in the heading frame, and its range."""
+    task = AntAggregation(mate_sensor=True, **FAST)
+    assert (task.obs_dim, task.dim) == (31, 50 * 32 + 8 * 51)
+    sw, d = _hand_pose()
+    data = mjx.put_data(sw.model, d)
+    xy = jnp.array([[0.3, -0.2], [2.0, 0.0], [0.0, 2.0], [-2.0, 0.0], [0.0, -2.0]])  # set by hand
+    world = AntWorld(data=data, z_init=jnp.full(5, 0.5), xy=xy, alive=jnp.array(True), deviation0=jnp.zeros(5),
+                     xy0=xy)
+    obs = np.asarray(jax.jit(task.sensors)(world))
+    assert obs.shape == (5, 31)
+    blind = np.asarray(AntAggregation(**FAST).sensors(world))
+    np.testing.assert_array_equal(obs[:, :28], blind)  # Table 2's inputs unchanged
+    # ant 0 (yaw +90 deg): its mates' centroid is the origin, (-0.3, 0.2) away
+    bearing = math.atan2(0.2, -0.3) - math.pi / 2
+    np.testing.assert_allclose(obs[0, 28:], [math.sin(bearing), math.cos(bearing), math.hypot(0.3, 0.2)], atol=1e-5)
+    # ant 2 (yaw 0, at (0, 2)): mates' centroid (0.3 / 4, -2.2 / 4)
+    to = (0.075, -0.55 - 2.0)
+    np.testing.assert_allclose(obs[2, 28:], [to[1] / math.hypot(*to), to[0] / math.hypot(*to), math.hypot(*to)],
+                               atol=1e-5)
 
 
 def test_fitness_components_on_a_scripted_step():
@@ -161,9 +183,10 @@ def test_fitness_components_on_a_scripted_step():
     ("ant_aggregation", "paper", math.inf), ("ant_aggregation_variant", "cohesion", math.inf),
     ("ant_aggregation_formation", "formation", math.inf), ("ant_aggregation_formation_cap", "formation", 1.0),
     ("ant_aggregation_formation_net", "formation", 1.0), ("ant_aggregation_rendezvous", "wide", math.inf),
-    ("ant_aggregation_rendezvous_eq6", "paper", math.inf)])
+    ("ant_aggregation_rendezvous_eq6", "paper", math.inf), ("ant_aggregation_mates", "wide", math.inf)])
 def test_fitness_variant_scenarios(scenario, variant, gate_max):
     task = build(load_scenario(scenario)).task
+    assert task.mate_sensor == scenario.endswith("_mates") and task.obs_dim == (31 if task.mate_sensor else 28)
     assert (task.fitness_variant, task.gate_max, task.kernel_width) == (variant, gate_max, 0.5)
     assert task.gate_penalty == scenario.endswith("_net")
     rendezvous = "rendezvous" in scenario  # a shared waypoint 10 m ahead, progress towards it
@@ -181,7 +204,8 @@ def test_a_fall_masks_the_rest_of_the_episode():
     for x, a in zip(xs, [True] + alive):
         xy = jnp.array([[x, 0.0], [x, 2.0]])
         worlds.append(AntWorld(data=d, z_init=jnp.zeros(2), xy=xy, alive=jnp.array(a),
-                               deviation0=pair_deviation(jnp.array([[0.0, 0.0], [0.0, 2.0]]), 1.5)))
+                               deviation0=pair_deviation(jnp.array([[0.0, 0.0], [0.0, 2.0]]), 1.5),
+                               xy0=jnp.array([[0.0, 0.0], [0.0, 2.0]])))
     score = task.init_score(worlds[0])
     motors = jnp.zeros((2, 8))
     for w, nw in zip(worlds[:-1], worlds[1:]):
@@ -191,6 +215,8 @@ def test_a_fall_masks_the_rest_of_the_episode():
     assert float(comp["fallen"][0]) == 1
     np.testing.assert_allclose(float(comp["P"][0]), 3 * 0.1 / task.control_dt, rtol=1e-5)
     np.testing.assert_allclose(float(comp["G"][0]), 3.0, rtol=1e-5)  # walking abreast keeps the formation: G = 1
+    # logged, not scored: the swarm's centre went 0.5 m from the start; the two ants end 2 m apart
+    np.testing.assert_allclose([float(comp["travel"][0]), float(comp["spread"][0])], [0.5, 2.0], rtol=1e-5)
     j_per_step = -0.1 * np.sum(np.abs(np.asarray(task.joint_positions(d))[0]) > 0.99)
     np.testing.assert_allclose(float(fit[0]), float(comp["P"][0] + comp["D"][0] + comp["S"][0] + 3 * j_per_step),
                                rtol=1e-5)
@@ -210,7 +236,7 @@ def test_one_generation_compiles_once_and_a_fall_freezes_the_world():
     assert int(state.generation) == 2 and int(state.episodes) == 2 * 4
     for h in (h1, h2):
         assert np.all(np.isfinite(h["fitness_best"])) and np.all(h["n_nonfinite"] == 0)
-        for name in ("F", "P", "D", "S", "J", "D_wide", "G", "steps", "fallen"):
+        for name in ("F", "P", "D", "S", "J", "D_wide", "G", "steps", "fallen", "travel", "spread"):
             assert np.all(np.isfinite(h[f"mean/{name}"])), name
         assert np.all(h["mean/steps"] == 4) and np.all(h["mean/fallen"] == 0)  # nobody falls in 4 steps
     # a fall height above the start pose: every episode ends in its first step, and

@@ -153,6 +153,27 @@ each, ``benchmarks/results/README.md``) both settled on lunges towards the waypo
 that fall after ~100 steps, and so did a run staged from the formation_net walker:
 the bearing is used, but no walk that survives being steered evolved in 50-115
 generations.
+
+Fifth attempt (ours): give the ants a sensor of their mates, the "communication
+mechanisms among the agents" the paper's §6 proposes. ``mate_sensor = true`` appends
+three inputs to Table 2's 28 (the policy becomes 31 -> 50 tanh -> 8)::
+
+    28, 29   sin, cos of the bearing of the centroid of the ant's four mates, in its
+             heading frame (atan2 of c_i - pos_i, minus yaw), c_i = mean_{j != i} pos_j
+    30       the range |c_i - pos_i| (m)
+
+(a range-and-bearing sensor, as on the e-puck and the s-bot; the same input noise).
+Scenario ``ant_aggregation_mates`` pairs it with the "wide" fitness and AntBullet's
+far target and eq. 2's displacement: F = P + D_wide + S + J, the two fixes of the
+argument above at once, the kernel a gradient, the sensor the means to follow it,
+while eq. 6's locomotion pay is untouched (nothing gates it, and walking towards a
+mate earns the same P as walking anywhere else). The control, ``benchmarks/mjx_ants.py``'s
+``wide`` variant, is the same scenario with ``mate_sensor = false``.
+
+Besides the fitness components, ``finalize`` logs two numbers that are not scored:
+``travel``, how far the swarm's centre got from where it started (a walk, not a shuffle
+on the spot), and ``spread``, the mean distance between two ants where the episode
+ended (2.73 m on the start cross; aggregated ants are nearer).
 """
 
 from __future__ import annotations
@@ -180,6 +201,7 @@ __all__ = ["AntAggregation", "AntWorld", "torso_tracks", "quat_to_rpy", "FITNESS
 FITNESS_VARIANTS = ("paper", "cohesion", "formation", "wide")
 PROGRESS = ("displacement", "target")
 OBS_DIM = 28
+MATE_INPUTS = 3  # the mate sensor's sin, cos of the bearing and the range to the mates' centroid
 
 
 @struct.dataclass
@@ -189,6 +211,7 @@ class AntWorld:
     xy: Array  # f32[n, 2]: ant positions, mean of the bodies' centres of mass
     alive: Array  # bool[]: no ant has fallen yet
     deviation0: Array  # f32[n]: eq. 5's exponent at the reset (the "formation" gate's reference)
+    xy0: Array  # f32[n, 2]: the positions at the reset (the swarm's travel, logged)
 
 
 def quat_to_rpy(quat: Array) -> Array:
@@ -208,6 +231,13 @@ def pair_deviation(xy: Array, target_distance: float) -> Array:
     off = ~jnp.eye(n, dtype=bool)
     dist = jnp.sqrt(jnp.where(off, jnp.sum(diff * diff, axis=-1), 1.0))
     return jnp.sum(jnp.where(off, jnp.abs(target_distance - dist), 0.0), axis=1) / max(n - 1, 1)
+
+
+def mean_pair_distance(xy: Array) -> Array:
+    """f32[n, 2] -> f32[]: the mean planar distance over the n (n - 1) / 2 pairs."""
+    n = xy.shape[0]
+    i, j = np.triu_indices(n, 1)
+    return jnp.mean(jnp.linalg.norm(xy[i] - xy[j], axis=1))
 
 
 @register_task("ant_aggregation")
@@ -233,6 +263,7 @@ class AntAggregation(EpisodeTask):
     gate_max: float = math.inf  # "formation": G capped here (1: scattering costs, tightening earns nothing)
     gate_penalty: bool = False  # gated variants: J is gated with P, F = G (P + J) + S
     progress: str = "displacement"
+    mate_sensor: bool = False  # ours: + range and bearing of the mates' centroid (inputs 28-30)
     ant_contacts: bool = True
     max_ant_pairs: int = 8  # ant-ant geom pairs kept per geom-type group (MJX broad phase)
     solver: str = ants_lib.SOLVER.solver  # CG, 4 iterations, 4 line-search steps (physics.mjx.ants)
@@ -269,7 +300,7 @@ class AntAggregation(EpisodeTask):
     # -- structure ------------------------------------------------------------------
     @property
     def obs_dim(self) -> int:
-        return OBS_DIM
+        return OBS_DIM + (MATE_INPUTS if self.mate_sensor else 0)
 
     @property
     def act_dim(self) -> int:
@@ -305,7 +336,7 @@ class AntAggregation(EpisodeTask):
         data = mjx.kinematics(mx, mjx.make_data(mx).replace(qpos=qpos))
         xy = self.ant_xy(data)
         return AntWorld(data=data, z_init=qpos[jnp.asarray(sw.root_qpos) + 2], xy=xy, alive=jnp.array(True),
-                        deviation0=pair_deviation(xy, self.target_distance))
+                        deviation0=pair_deviation(xy, self.target_distance), xy0=xy)
 
     def joint_positions(self, data: mjx.Data) -> Array:
         """f32[n, 8]: joint angles scaled onto [-1, 1] over their ranges."""
@@ -314,7 +345,8 @@ class AntAggregation(EpisodeTask):
         return (data.qpos[jnp.asarray(self.swarm.hinge_qpos)] - mid) / half
 
     def sensors(self, world: AntWorld) -> Array:
-        """The noise-free, clipped Table 2 inputs: f32[n, 28] (indices in the module docstring)."""
+        """The noise-free, clipped Table 2 inputs: f32[n, 28] (indices in the module docstring);
+        f32[n, 31] with ``mate_sensor`` (inputs 28-30)."""
         sw, data = self.swarm, world.data
         root = data.qpos[jnp.asarray(sw.root_qpos)[:, None] + jnp.arange(7)]
         velocity = data.qvel[jnp.asarray(sw.root_dof)[:, None] + jnp.arange(3)]  # world frame
@@ -337,6 +369,12 @@ class AntAggregation(EpisodeTask):
             joints.reshape(self.n_agents, 2 * ants_lib.N_JOINTS),
             contact,
         ], axis=1)
+        if self.mate_sensor:
+            n = self.n_agents
+            to_mates = (jnp.sum(world.xy, axis=0) - world.xy) / (n - 1) - world.xy  # to the mean of the others
+            bearing = jnp.arctan2(to_mates[:, 1], to_mates[:, 0]) - yaw
+            obs = jnp.concatenate([obs, jnp.sin(bearing)[:, None], jnp.cos(bearing)[:, None],
+                                   jnp.linalg.norm(to_mates, axis=1)[:, None]], axis=1)
         return jnp.clip(obs, -self.obs_clip, self.obs_clip)
 
     def observe(self, key: Array, world: AntWorld) -> Array:
@@ -414,6 +452,10 @@ class AntAggregation(EpisodeTask):
         components = {k: jnp.mean(v)[None] for k, v in score.items() if k != "steps"}
         components["steps"] = score["steps"][None]
         components["fallen"] = (~world.alive).astype(jnp.float32)[None]
+        # not scored: how far the swarm's centre went (a walk, not a shuffle on the spot)
+        # and the ants' mean pairwise distance where the episode ended (together or scattered)
+        components["travel"] = jnp.linalg.norm(jnp.mean(world.xy - world.xy0, axis=0))[None]
+        components["spread"] = mean_pair_distance(world.xy)[None]
         return components["F"], components
 
     # -- pictures -------------------------------------------------------------------
