@@ -398,7 +398,9 @@ def compare(args):
     out.parent.mkdir(parents=True, exist_ok=True)
     fig, axes = plt.subplots(1, len(COMPONENTS), figsize=(3.4 * len(COMPONENTS), 3.2), dpi=110)
     rows, runs = [], {}
-    for (v, d), color in zip(found.items(), plt.rcParams["axes.prop_cycle"].by_key()["color"]):
+    colors = plt.get_cmap("tab20").colors  # more variants than the default cycle's 10 colours
+    for i, (v, d) in enumerate(found.items()):
+        color = colors[i % len(colors)]
         hist = [json.loads(x) for x in (d / f"generations_{v}.jsonl").read_text().splitlines()]
         gens, steps = _by_replication(hist, "eval_steps")
         own = min((h["generation"] for h in hist if h.get("stage") == v), default=None)  # a staged run's switch
