@@ -162,7 +162,7 @@ three inputs to Table 2's 28 (the policy becomes 31 -> 50 tanh -> 8)::
              heading frame (atan2 of c_i - pos_i, minus yaw), c_i = mean_{j != i} pos_j
     30       the range |c_i - pos_i| (m)
 
-(a range-and-bearing sensor, as on the e-puck and the s-bot; the same input noise).
+(a range-and-bearing sensor, like the e-puck's range-and-bearing board; the same input noise).
 Scenario ``ant_aggregation_mates`` pairs it with the "wide" fitness and AntBullet's
 far target and eq. 2's displacement: F = P + D_wide + S + J, the two fixes of the
 argument above at once, the kernel a gradient, the sensor the means to follow it,
