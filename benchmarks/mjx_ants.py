@@ -65,7 +65,7 @@ from evojax_swarm import struct
 from evojax_swarm.io import checkpoint
 from evojax_swarm.physics.mjx import stepping
 from evojax_swarm.tasks import post_evaluate
-from evojax_swarm.tasks.ant_aggregation import AntAggregation, plot_tracks, torso_tracks
+from evojax_swarm.tasks.ant_aggregation import AntAggregation, mean_pair_distance, plot_tracks, torso_tracks
 
 ROOT = Path(__file__).resolve().parent.parent
 CPU_BATCHES = (1, 16, 64, 256)
@@ -320,14 +320,8 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
 
 def track_spread(xy: np.ndarray, alive: np.ndarray) -> tuple[float, float]:
     """Mean pairwise distance of the ants (f32[frames, n, 2]) at the first and the last live frame."""
-    n = xy.shape[1]
     last = int(np.flatnonzero(alive)[-1]) if np.any(alive) else 0
-    iu = np.triu_indices(n, 1)
-
-    def mean_distance(p):
-        return float(np.mean(np.linalg.norm(p[:, None] - p[None], axis=-1)[iu]))
-
-    return mean_distance(xy[0]), mean_distance(xy[last])
+    return float(mean_pair_distance(xy[0])), float(mean_pair_distance(xy[last]))
 
 
 def _by_replication(history: list[dict], key: str):
