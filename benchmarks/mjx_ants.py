@@ -293,8 +293,11 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
     if args.post_episodes == 0:  # the evolution only (e.g. a chunk of a run resumed later)
         return summary
 
-    # post-evaluation of each replication's best genome (Table 3: 3 episodes)
+    # post-evaluation of each replication's best genome (Table 3: 3 episodes), or of the ES centre: the
+    # best is the luckiest of one noisy episode each, the centre what the search converged on
     best_theta, best_fit = jax.vmap(trainer.strategy.best)(states.strategy_state)
+    if args.post_genome == "center":
+        best_theta = states.strategy_state.center
     post_rows = []
     t0 = time.perf_counter()
     fits, comps = jax.device_get(post_evaluate(task, best_theta, jax.random.key(10_000), args.post_episodes))
@@ -302,7 +305,8 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
     with open(out_dir / f"post_{variant}.jsonl", "w") as post:
         for r in range(args.replications):
             fit = fits[r]
-            row = {"variant": variant, "replication": r, "generations": done, "best_during_evolution": float(best_fit[r]),
+            row = {"variant": variant, "replication": r, "generations": done, "genome": args.post_genome,
+                   "best_during_evolution": float(best_fit[r]),
                    "post_fitness": np.asarray(fit).tolist(), "post_fitness_mean": float(np.mean(fit)),
                    **{f"post_{k}": float(np.mean(v[r])) for k, v in comps.items()}}
             post_rows.append(row)
@@ -473,6 +477,8 @@ def main(argv=None):
     r.add_argument("--replications", type=int, default=4)
     r.add_argument("--chunk", type=int, default=5, help="generations per compiled call")
     r.add_argument("--post-episodes", type=int, default=3, help="per replication's best genome; 0: none")
+    r.add_argument("--post-genome", choices=("best", "center"), default="best",
+                   help="post-evaluate the best sample of the evolution (default) or the ES centre")
     r.add_argument("--variants", nargs="+", default=list(SCENARIOS), choices=list(SCENARIOS))
     r.add_argument("--budget-s", type=float, default=1e9, help="wall-clock budget of the evolutions, all variants")
     r.add_argument("--set", nargs="*", default=[], help="scenario overrides, e.g. task.n_steps=200")

@@ -310,6 +310,12 @@ def test_reproduce_saves_every_chunk_and_resumes(tmp_path):
     bench.main(["compare", *(str(tmp_path / "all" / v) for v in bench.SCENARIOS), "--out", str(tmp_path / "all" / "cmp")])
     rows = [x for x in (tmp_path / "all" / "cmp.md").read_text().splitlines() if x.startswith("| ") and "---" not in x]
     assert [r.split(" | ")[0][2:] for r in rows[1:]] == list(bench.SCENARIOS)
+    # post-evaluation only (nothing left to evolve), of the ES centre instead of the best sample
+    best_genome = np.load(tmp_path / "best_genome_paper.npy")
+    bench.main(["reproduce", "--generations", "2", "--resume", "--post-genome", "center", *tiny])
+    assert [json.loads(x)["generation"] for x in log.read_text().splitlines()] == [1, 2]
+    assert json.loads((tmp_path / "post_paper.jsonl").read_text())["genome"] == "center"
+    assert not np.array_equal(np.load(tmp_path / "best_genome_paper.npy"), best_genome)
 
 
 def test_reproduce_staged_switches_fitness_and_forgets_best(tmp_path):
