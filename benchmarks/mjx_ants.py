@@ -23,7 +23,7 @@ state; ``rendezvous``, a shared waypoint 10 m ahead with eq. 5's kernel widened,
 ant also sensing the range and bearing of its mates' centroid, under eq. 6 with the
 widened kernel, ``ant_aggregation_mates.toml``, and its blind control ``wide``; all
 eleven by default) for ``--generations`` generations and ``--replications`` vmapped replications, post-evaluates every replication's best
-genome over 3 episodes, and writes into ``--out``: ``generations_<variant>.jsonl``
+genome over 3 episodes (``--post-genome center``: its ES centre), and writes into ``--out``: ``generations_<variant>.jsonl``
 (one line per generation and replication, every fitness component, appended after
 each chunk), ``post_<variant>.jsonl``, ``components_<variant>.png`` (Fig. 3) and
 ``tracks_<variant>.png`` (Fig. 5: the ants' paths in a post-evaluation episode of
@@ -296,11 +296,10 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
     # post-evaluation of each replication's best genome (Table 3: 3 episodes), or of the ES centre: the
     # best is the luckiest of one noisy episode each, the centre what the search converged on
     best_theta, best_fit = jax.vmap(trainer.strategy.best)(states.strategy_state)
-    if args.post_genome == "center":
-        best_theta = states.strategy_state.center
+    theta = states.strategy_state.center if args.post_genome == "center" else best_theta
     post_rows = []
     t0 = time.perf_counter()
-    fits, comps = jax.device_get(post_evaluate(task, best_theta, jax.random.key(10_000), args.post_episodes))
+    fits, comps = jax.device_get(post_evaluate(task, theta, jax.random.key(10_000), args.post_episodes))
     post_s = time.perf_counter() - t0  # every replication in one compiled call
     with open(out_dir / f"post_{variant}.jsonl", "w") as post:
         for r in range(args.replications):
@@ -312,8 +311,8 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
             post_rows.append(row)
             emit(row, post)
     best_r = int(np.argmax([r["post_fitness_mean"] for r in post_rows]))
-    np.save(out_dir / f"best_genome_{variant}.npy", np.asarray(best_theta[best_r]))
-    tracks = torso_tracks(task, best_theta[best_r], jax.random.key(TRACKS_SEED))
+    np.save(out_dir / f"best_genome_{variant}.npy", np.asarray(theta[best_r]))  # the post-evaluated genome
+    tracks = torso_tracks(task, theta[best_r], jax.random.key(TRACKS_SEED))
     np.savez(out_dir / f"tracks_{variant}.npz", xy=tracks[0], alive=tracks[1], replication=best_r)
     plot_tracks({f"{variant}: replication {best_r}": tracks}, out_dir / f"tracks_{variant}.png")
     return {**summary, "post_eval_s": round(post_s, 1),
