@@ -22,10 +22,11 @@ state; ``rendezvous``, a shared waypoint 10 m ahead with eq. 5's kernel widened,
 ``staged_rendezvous``: ``formation_net`` first, then ``rendezvous``; ``mates``, each
 ant also sensing the range and bearing of its mates' centroid, under eq. 6 with the
 widened kernel, ``ant_aggregation_mates.toml``, and its blind control ``wide``; all
-eleven by default) for ``--generations`` generations and ``--replications`` vmapped replications, post-evaluates every replication's best
-genome over 3 episodes (``--post-genome center``: its ES centre), and writes into ``--out``: ``generations_<variant>.jsonl``
-(one line per generation and replication, every fitness component, appended after
-each chunk), ``post_<variant>.jsonl``, ``components_<variant>.png`` (Fig. 3) and
+eleven by default) for ``--generations`` generations and ``--replications`` vmapped
+replications, post-evaluates every replication's best genome over 3 episodes
+(``--post-genome center``: its ES centre), and writes into ``--out``:
+``generations_<variant>.jsonl`` (one line per generation and replication, every
+fitness component, appended after each chunk), ``post_<variant>.jsonl``, ``components_<variant>.png`` (Fig. 3) and
 ``tracks_<variant>.png`` (Fig. 5: the ants' paths in a post-evaluation episode of
 the best replication). ``--budget-s`` bounds the wall-clock time of the evolution
 (split between the variants; a variant stops after the chunk that would overrun).
@@ -475,7 +476,7 @@ def main(argv=None):
     r.add_argument("--generations", type=int, default=20)
     r.add_argument("--replications", type=int, default=4)
     r.add_argument("--chunk", type=int, default=5, help="generations per compiled call")
-    r.add_argument("--post-episodes", type=int, default=3, help="per replication's best genome; 0: none")
+    r.add_argument("--post-episodes", type=int, default=3, help="per replication's post-evaluated genome; 0: none")
     r.add_argument("--post-genome", choices=("best", "center"), default="best",
                    help="post-evaluate the best sample of the evolution (default) or the ES centre")
     r.add_argument("--variants", nargs="+", default=list(SCENARIOS), choices=list(SCENARIOS))

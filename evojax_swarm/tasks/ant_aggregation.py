@@ -168,12 +168,9 @@ far target and eq. 2's displacement: F = P + D_wide + S + J, the two fixes of th
 argument above at once, the kernel a gradient, the sensor the means to follow it,
 while eq. 6's locomotion pay is untouched (nothing gates it, and walking towards a
 mate earns the same P as walking anywhere else). The control, ``benchmarks/mjx_ants.py``'s
-``wide`` variant, is the same scenario with ``mate_sensor = false``. On the CPU (one
-replication each, 90 generations, ``benchmarks/results/README.md``) the sensor was used:
-the post-evaluated episodes ended with the ants 2.26 m apart on average (2.73 m at the
-start; blind: 3.03 m), but on slow shuffles (0.15 m/s) that fall after ~300 steps. Run on
-to 215 generations, the ES centre walks 744 of 1,000 steps over 10 episodes and the ants
-end 1.83 m apart after 1.67 m of travel; the blind control's end 4.32 m apart.
+``wide`` variant, is the same scenario with ``mate_sensor = false``. With the sensor the
+ants end their episodes nearer each other than they started, blind they end farther
+apart (measurements: ``benchmarks/results/README.md``, "Fifth attempt").
 
 Besides the fitness components, ``finalize`` logs two numbers that are not scored:
 ``travel``, how far the swarm's centre got from where it started (a walk, not a shuffle
