@@ -66,7 +66,8 @@ from evojax_swarm import struct
 from evojax_swarm.io import checkpoint
 from evojax_swarm.physics.mjx import stepping
 from evojax_swarm.tasks import post_evaluate
-from evojax_swarm.tasks.ant_aggregation import AntAggregation, mean_pair_distance, plot_tracks, torso_tracks
+from evojax_swarm.io.pictures import plot_tracks
+from evojax_swarm.tasks.ant_aggregation import AntAggregation, mean_pair_distance, torso_tracks
 
 ROOT = Path(__file__).resolve().parent.parent
 CPU_BATCHES = (1, 16, 64, 256)

@@ -1,7 +1,8 @@
 """The ``evojax-swarm`` command.
 
-    evojax-swarm run [SCENARIO] [--set key=value ...] [--out DIR] [--resume RUN_DIR|CHECKPOINT]
+    evojax-swarm run [SCENARIO] [--profile P] [--set key=value ...] [--out DIR] [--resume RUN_DIR|CHECKPOINT]
     evojax-swarm eval RUN_DIR [--trials 100] [--seed S] [--batch B] [--set key=value ...]
+    evojax-swarm reproduce --list | --table | NAME [--profile P] [--out DIR] [--resume DIR] [--set key=value ...]
     evojax-swarm list
 
 A scenario is a path to a TOML file or the name of one in ``scenarios/``; with no
@@ -55,10 +56,12 @@ def _cmd_run(args) -> int:
         config = run_dir / "config.toml"
         if not config.is_file():
             raise _Exit(f"--resume {target}: {config} is missing")
+        if args.profile is not None:
+            raise _Exit("--resume takes the resolved scenario from the run directory; do not give --profile")
         raw = experiment.load_scenario(str(config))
         out = Path(args.out) if args.out else run_dir
     else:
-        raw = experiment.load_scenario(args.scenario)
+        raw = experiment.load_scenario(args.scenario, profile=args.profile)
         out = None
     raw = experiment.apply_overrides(raw, args.set or [])
     exp = experiment.build(raw)
@@ -88,6 +91,7 @@ def _cmd_run(args) -> int:
 
     def progress(last):
         bar.update(int(last["n"]))
+        bar.set_description_str(exp.config["name"])
         bar.set_postfix_str(
             f"best {_fmt(last['fitness_best'])} mean {_fmt(last['fitness_mean'])} "
             f"evals/s {_fmt(last['evals_per_s'])}"
@@ -97,7 +101,11 @@ def _cmd_run(args) -> int:
         summary = experiment.run(exp, out, resume_from=resume_ckpt, progress=progress)
     finally:
         bar.close()
-    line = ", ".join(f"{k} {_fmt(v)}" for k, v in summary.items() if k not in ("scenario", "pictures"))
+    if summary["stopped_by"]:
+        print(f"stopped by the {summary['stopped_by']} after {summary['generations']} generations; "
+              f"`evojax-swarm run --resume {out}` goes on", file=sys.stderr)
+    line = ", ".join(f"{k} {_fmt(v)}" for k, v in summary.items()
+                     if k not in ("scenario", "pictures", "stopped_by", "complete", "generations_planned"))
     print(f"{summary['scenario']}: {line}")
     print(f"wrote {out}/ (config.toml, metrics.jsonl, checkpoints/, best_genome.npy, fitness.png)")
     for picture in summary.get("pictures", []):
@@ -130,8 +138,8 @@ def _cmd_eval(args) -> int:
         raise _Exit(f"eval {run_dir}: cannot read {genome}: {e}") from None
     import jax
 
-    from evojax_swarm.experiments.common import device_label, markdown_table
     from evojax_swarm.io import xla_cache
+    from evojax_swarm.io.report import device_label, markdown_table
     from evojax_swarm.tasks import post_evaluate
 
     xla_cache.enable()
@@ -161,23 +169,103 @@ def _cmd_eval(args) -> int:
 
 
 def _cmd_list(args) -> int:
-    from evojax_swarm import POLICIES, STRATEGIES, TASKS
-    from evojax_swarm.experiment import DEFAULT_SCENARIO, SCENARIO_DIR
+    from evojax_swarm import POLICIES, STRATEGIES, TASKS, config
+    from evojax_swarm.studies import STUDIES
 
     print("scenarios:")
-    for p in sorted(SCENARIO_DIR.glob("*.toml")):
-        mark = " (default)" if p.stem == DEFAULT_SCENARIO else ""
-        desc = ""
+    for name in config.scenario_names():
+        mark = " (default)" if name == config.DEFAULT_SCENARIO else ""
         try:
-            import tomllib
-
-            desc = tomllib.loads(p.read_text()).get("description", "")
-        except Exception:
-            pass
-        print(f"  {p.stem:28s}{mark} {desc}")
+            raw = config.load(name)
+            desc = raw.get("description", "")
+            profiles = config.profile_names(name)
+        except config.ConfigError as e:
+            desc, profiles = f"(does not load: {e})", []
+        extra = f" [profiles: {', '.join(profiles)}]" if profiles else ""
+        print(f"  {name:34s}{mark} {desc}{extra}")
     print("tasks:      " + ", ".join(sorted(TASKS)))
     print("strategies: " + ", ".join(sorted(STRATEGIES)))
     print("policies:   " + ", ".join(sorted(POLICIES)))
+    print("studies:    " + ", ".join(sorted(STUDIES)) + "   (evojax-swarm reproduce --list)")
+    return 0
+
+
+def _default_results() -> Path:
+    return Path("benchmarks") / "results"
+
+
+def _cmd_reproduce(args) -> int:
+    from evojax_swarm.studies import STUDIES
+    from evojax_swarm.studies import runner
+    from evojax_swarm.studies.base import StudyContext
+
+    results = Path(args.results) if args.results else _default_results()
+    if args.list:
+        costs = runner.measured_costs(results) if results.is_dir() else {}
+        by_seed: dict[str, int] = {}
+        for study in sorted(STUDIES.values(), key=lambda s: (s.seed, s.name)):
+            by_seed[study.seed] = by_seed.get(study.seed, 0) + len(study.claims)
+            state = f"  NOT BUILT: {study.not_built}" if study.not_built else ""
+            print(f"{study.name}  (seed {study.seed}: {study.paper}){state}")
+            print(f"  {study.title}")
+            print(f"  scenarios: {', '.join(study.scenarios) or '-'}; replications: {study.replications}")
+            print(f"  post-evaluation: {study.post_evaluation}")
+            for claim in study.claims:
+                print(f"  - {claim.id} [{claim.source}] {claim.statement} -- paper {claim.paper_text()}")
+            for name, profile in study.profiles.items():
+                cost = costs.get((study.name, name), {})
+                measured = ", ".join(f"{dev} {sec:.0f} s" for dev, sec in sorted(cost.items())) or "not measured yet"
+                print(f"  profile {name}: {profile.description}; cost: {measured}")
+            print()
+        total = sum(by_seed.values())
+        print("claims per seed: " + ", ".join(f"{k}: {v}" for k, v in sorted(by_seed.items())) + f" (total {total})")
+        return 0
+    if args.table:
+        if not results.is_dir():
+            raise _Exit(f"--results {results}: no such directory")
+        text, counts = runner.fidelity_table(results)
+        out = Path(args.out) if args.out else results / "FIDELITY.md"
+        out.write_text(text)
+        print(f"wrote {out}: " + ", ".join(f"{v} {k}" for k, v in counts.items()))
+        return 0
+    if args.name is None:
+        raise _Exit("reproduce: name a study (evojax-swarm reproduce --list shows them), or give --list or --table")
+    if args.name not in STUDIES:
+        raise _Exit(f"reproduce: no study named {args.name!r} (known: {', '.join(sorted(STUDIES))})")
+    if args.replications is not None and args.replications < 1:
+        raise _Exit(f"--replications must be >= 1, got {args.replications}")
+    study = STUDIES[args.name]
+    from evojax_swarm.io import xla_cache
+
+    xla_cache.enable()
+    if args.resume is not None:
+        out = Path(args.resume)
+        if not out.is_dir():
+            raise _Exit(f"--resume {out}: no such study run directory")
+        if args.out is not None and Path(args.out) != out:
+            raise _Exit("--resume continues in its own directory; do not give another --out")
+    else:
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        out = Path(args.out) if args.out else Path("runs") / f"reproduce-{study.name}-{args.profile}-{stamp}"
+    print(f"study {study.name} (profile {args.profile}) -> {out}", file=sys.stderr)
+
+    def progress(message: str) -> None:
+        if not args.quiet:
+            print(f"[{study.name}] {message}", file=sys.stderr, flush=True)
+
+    ctx = StudyContext(out_dir=out, profile=args.profile, overrides=tuple(args.set or ()),
+                       resume=args.resume is not None, replications=args.replications, progress=progress)
+    if args.measure_only:
+        if not out.is_dir():
+            raise _Exit(f"--measure-only: {out} is not a study run directory")
+        rows = runner.measure(study, out, profile=args.profile)
+    else:
+        rows = runner.reproduce(study, ctx)
+    from evojax_swarm.studies.base import ours_text
+
+    for r in rows:
+        print(f"{r['claim']:28s} paper {r['paper_text']:>18s}  ours {ours_text(r['ours']):>34s}  {r['verdict']}")
+    print(f"wrote {out / 'fidelity.jsonl'} and {out / 'fidelity.md'}")
     return 0
 
 
@@ -186,6 +274,7 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run a scenario into a run directory")
     r.add_argument("scenario", nargs="?", help="scenario file or name in scenarios/ (default: the default scenario)")
+    r.add_argument("--profile", help="a named profile of the scenario, e.g. quick")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key, e.g. strategy.sigma=0.05")
     r.add_argument("--out", help="run directory (default runs/<name>-<time>)")
     r.add_argument("--resume", metavar="RUN_DIR|CHECKPOINT", help="continue a run from its latest (or the given) checkpoint")
@@ -198,6 +287,19 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--batch", type=int, default=None, help="trials simulated at once (default: all)")
     e.add_argument("--set", action="append", metavar="KEY=VALUE", help="evaluate under changed task settings")
     e.set_defaults(func=_cmd_eval)
+    rp = sub.add_parser("reproduce", help="run a paper study; write fidelity.{jsonl,md}; list studies; the fidelity table")
+    rp.add_argument("name", nargs="?", help="a study (see --list)")
+    rp.add_argument("--list", action="store_true", help="every study: seed, claims, profiles and their measured cost")
+    rp.add_argument("--table", action="store_true", help="write FIDELITY.md from the fidelity.jsonl under --results")
+    rp.add_argument("--results", help="where committed runs are (default benchmarks/results)")
+    rp.add_argument("--profile", default="default", help="quick (CI-sized), default (a CPU), paper (the paper's budget)")
+    rp.add_argument("--out", help="study run directory (default runs/reproduce-<name>-<profile>-<time>)")
+    rp.add_argument("--resume", metavar="DIR", help="go on with a study run directory (finished runs are kept)")
+    rp.add_argument("--replications", type=int, help="replications of every evolution (default: the profile's)")
+    rp.add_argument("--measure-only", action="store_true", help="measure the claims from --out's files, run nothing")
+    rp.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key of every scenario the study runs")
+    rp.add_argument("--quiet", action="store_true", help="no progress lines")
+    rp.set_defaults(func=_cmd_reproduce)
     ls = sub.add_parser("list", help="list scenarios, tasks, strategies and policies")
     ls.set_defaults(func=_cmd_list)
     return p

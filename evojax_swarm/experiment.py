@@ -1,16 +1,19 @@
-"""Scenario file -> validated config -> task, policy, strategy, trainer; the run directory.
+"""The one run loop: scenario -> validated config -> task, policy, strategy, trainer -> run directory.
 
-A scenario is a TOML file of data only::
+A scenario (read by :mod:`evojax_swarm.config`: ``extends``, profiles, ``--set``) is
+data only::
 
     seed = 0
     generations = 200
     chunk = 10               # generations per compiled call (progress/checkpoint grain)
     checkpoint_every = 50    # generations; a multiple of chunk
+    replications = 1         # independent evolutions run together (vmapped seeds)
+    budget_s = 0             # wall-clock budget (0: none): stop after the chunk that crosses it
+    budget_eval_steps = 0    # evaluation-step budget per replication (0: none)
 
     [task]                   # name + the task's own fields
     name = "rosenbrock"
     dim = 10
-    noise_std = 1.0
 
     [policy]                 # robot tasks only: name + the policy's fields
     name = "perceptron"
@@ -18,120 +21,91 @@ A scenario is a TOML file of data only::
     [strategy]               # name + structure fields + tunable params (any order)
     name = "noise_resistant_pso"
     pop_size = 20
-    inertia = 0.6
 
     [trainer]
     n_trials = 1
     aggregate = "mean"
 
+    [post]                   # post-evaluation after the run (optional)
+    episodes = 100           # fresh episodes per replication's genome
+    genome = "best"          # "best" (best-so-far) or "center" (the search distribution's centre)
+
+    [[stages]]               # optional: earlier stages with other task keys (fitness switches)
+    until = 80               # this stage runs generations 0..80; the file itself is the last stage
+    task = { fitness = "eq6" }
+
 Every key is checked: an unknown key, a wrong type, an impossible value or a
 missing file raises :class:`ConfigError` with a one-line message naming the key.
+
+The run directory (one format for every run, study and benchmark)::
+
+    config.toml, config.json   the resolved scenario (itself a valid scenario)
+    metrics.jsonl              one line per generation (and replication): fitness
+                               statistics, components, evaluations, eval_steps;
+                               deterministic (no wall-clock fields)
+    timing.jsonl               wall-clock per chunk, kept apart
+    checkpoints/gen_N.npz      the trainer state(s), written atomically
+    best_genome.npy, best.json the best genome (f32[dim], or f32[R, dim] with replications)
+    post.jsonl, post_genome.npy  the post-evaluation (with [post])
+    summary.json               what ran: generations, complete or stopped by a budget
+    fitness.png                the fitness curve(s)
 """
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import inspect
 import json
+import math
 import time
-import tomllib
 import typing
 from pathlib import Path
 from typing import Any, Callable
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
-from evojax_swarm import struct
+from evojax_swarm import config as config_lib
+from evojax_swarm.config import DEFAULT_SCENARIO, ConfigError, apply_overrides
 from evojax_swarm.io import checkpoint, metrics as metrics_io, plots
 from evojax_swarm.policies import POLICIES, Policy
 from evojax_swarm.strategies import STRATEGIES
-from evojax_swarm.tasks import TASKS
+from evojax_swarm.tasks import TASKS, post_evaluate
 from evojax_swarm.trainer import Trainer
 
 __all__ = [
     "ConfigError",
-    "SCENARIO_DIR",
     "DEFAULT_SCENARIO",
     "load_scenario",
     "apply_overrides",
     "Experiment",
     "build",
     "run",
+    "read_run",
 ]
-
-SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
-DEFAULT_SCENARIO = "phototaxis"
 
 TOP_LEVEL = {
     "name": str,
     "description": str,
+    "profile": str,
     "seed": int,
     "generations": int,
     "chunk": int,
     "checkpoint_every": int,
+    "replications": int,
+    "budget_s": float,
+    "budget_eval_steps": float,
 }
-SECTIONS = ("task", "policy", "strategy", "trainer")
+SECTIONS = ("task", "policy", "strategy", "trainer", "post")
 TRAINER_KEYS = {"n_trials": int, "aggregate": str, "common_trials": bool}
+POST_KEYS = {"episodes": int, "genome": str, "seed": int, "batch": int}
+POST_GENOMES = ("best", "center")
 
 
-class ConfigError(Exception):
-    """A scenario problem, with a one-line message that names the key."""
-
-
-# -- reading ---------------------------------------------------------------------
-def resolve_scenario_path(name_or_path: str | None) -> Path:
-    if name_or_path is None:
-        name_or_path = DEFAULT_SCENARIO
-    p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists() or "/" in str(name_or_path):
-        if not p.is_file():
-            raise ConfigError(f"scenario file not found: {p}")
-        return p
-    candidate = SCENARIO_DIR / f"{name_or_path}.toml"
-    if not candidate.is_file():
-        known = ", ".join(sorted(q.stem for q in SCENARIO_DIR.glob("*.toml")))
-        raise ConfigError(f"no scenario named {name_or_path!r} (known: {known})")
-    return candidate
-
-
-def load_scenario(name_or_path: str | None) -> dict:
-    path = resolve_scenario_path(name_or_path)
-    try:
-        with open(path, "rb") as f:
-            raw = tomllib.load(f)
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{path}: not valid TOML: {e}") from None
-    raw.setdefault("name", path.stem)
-    return raw
-
-
-def _parse_value(text: str) -> Any:
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text  # a bare word is a string
-
-
-def apply_overrides(raw: dict, overrides: list[str]) -> dict:
-    """``--set section.key=value`` (or ``key=value`` at top level); values are TOML."""
-    raw = copy.deepcopy(raw)
-    for item in overrides:
-        if "=" not in item:
-            raise ConfigError(f"--set {item!r}: expected key=value")
-        dotted, text = item.split("=", 1)
-        parts = dotted.strip().split(".")
-        if len(parts) == 1:
-            raw[parts[0]] = _parse_value(text)
-        elif len(parts) == 2:
-            section, key = parts
-            if section not in SECTIONS:
-                raise ConfigError(f"--set {dotted}: unknown section {section!r} (known: {', '.join(SECTIONS)})")
-            raw.setdefault(section, {})[key] = _parse_value(text)
-        else:
-            raise ConfigError(f"--set {dotted}: keys are 'key' or 'section.key'")
-    return raw
+def load_scenario(name_or_path: str | None, profile: str | None = None, overrides=()) -> dict:
+    """A scenario resolved (``extends``, ``profile``, ``--set``): :func:`evojax_swarm.config.load`."""
+    return config_lib.load(name_or_path, profile=profile, overrides=overrides)
 
 
 # -- checking --------------------------------------------------------------------
@@ -209,10 +183,23 @@ class Experiment:
     policy: Any
     strategy: Any
     trainer: Trainer
+    #: earlier stages: (until generation, the Experiment of that stage); empty for most runs
+    stages: list = dataclasses.field(default_factory=list)
 
     @property
     def seed(self) -> int:
         return self.config["seed"]
+
+    @property
+    def replications(self) -> int:
+        return self.config["replications"]
+
+    def stage_at(self, generation: int) -> tuple["Experiment", int]:
+        """The stage that runs ``generation`` and the generation it ends at."""
+        for until, stage in self.stages:
+            if generation < until:
+                return stage, until
+        return self, self.config["generations"]
 
 
 def _named_section(raw: dict, section: str, registry: dict, required: bool) -> tuple[str | None, dict]:
@@ -227,31 +214,84 @@ def _named_section(raw: dict, section: str, registry: dict, required: bool) -> t
     name = values.pop("name", None)
     if name is None:
         raise ConfigError(f"missing key '{section}.name' (known: {', '.join(sorted(registry))})")
-    if name not in registry:
+    if not isinstance(name, str) or name not in registry:
         raise ConfigError(f"unknown {section} '{section}.name = {name!r}' (known: {', '.join(sorted(registry))})")
     return name, values
 
 
-def build(raw: dict, devices=None) -> Experiment:
-    """Validate a raw scenario dict and build everything it names."""
+def _top_level(raw: dict) -> dict:
+    if "task" not in raw and "experiment" in raw:
+        raise ConfigError(f"scenario {raw.get('name', '?')!r} is a study's parameter file ([experiment], no [task]); "
+                          f"run its study with `evojax-swarm reproduce`")  # fmt: skip
     for key in raw:
-        if key not in TOP_LEVEL and key not in SECTIONS:
-            known = sorted(list(TOP_LEVEL) + [f"[{s}]" for s in SECTIONS])
+        if key not in TOP_LEVEL and key not in SECTIONS and key != "stages":
+            known = sorted(list(TOP_LEVEL) + [f"[{s}]" for s in SECTIONS] + ["[[stages]]"])
             raise ConfigError(f"unknown key '{key}' (known: {', '.join(known)})")
     top = _check_keys("scenario", {k: raw[k] for k in raw if k in TOP_LEVEL}, TOP_LEVEL)
-    cfg = {"seed": 0, "generations": 100, "chunk": 10, "checkpoint_every": 0, **top}
+    cfg = {"seed": 0, "generations": 100, "chunk": 10, "checkpoint_every": 0, "replications": 1,
+           "budget_s": 0.0, "budget_eval_steps": 0.0, **top}  # fmt: skip
     cfg.setdefault("name", "scenario")
-    for key in ("generations", "chunk"):
+    for key in ("generations", "chunk", "replications"):
         if cfg[key] < 1:
             raise ConfigError(f"'{key}' must be >= 1, got {cfg[key]}")
-    if cfg["checkpoint_every"] < 0:
-        raise ConfigError(f"'checkpoint_every' must be >= 0, got {cfg['checkpoint_every']}")
+    for key in ("checkpoint_every", "budget_s", "budget_eval_steps"):
+        if not cfg[key] >= 0 or not math.isfinite(cfg[key]):  # NaN fails >= 0
+            raise ConfigError(f"'{key}' must be a finite number >= 0, got {cfg[key]}")
     if cfg["checkpoint_every"] == 0:
         cfg["checkpoint_every"] = cfg["chunk"]
     if cfg["checkpoint_every"] % cfg["chunk"]:
         raise ConfigError(
             f"'checkpoint_every' ({cfg['checkpoint_every']}) must be a multiple of 'chunk' ({cfg['chunk']})"
         )
+    return cfg
+
+
+def _post_section(raw: dict, strategy) -> dict:
+    vals = raw.get("post", {})
+    if not isinstance(vals, dict):
+        raise ConfigError("'post' must be a table [post]")
+    post = {"episodes": 0, "genome": "best", **_check_keys("post", vals, POST_KEYS)}
+    if post["episodes"] < 0:
+        raise ConfigError(f"'post.episodes' must be >= 0, got {post['episodes']}")
+    if post.get("batch", 1) < 1:
+        raise ConfigError(f"'post.batch' must be >= 1, got {post['batch']}")
+    if post["genome"] not in POST_GENOMES:
+        raise ConfigError(f"'post.genome' must be one of {', '.join(POST_GENOMES)}, got {post['genome']!r}")
+    if post["genome"] == "center" and strategy.center(jax.eval_shape(strategy.init, jax.random.key(0),
+                                                                      strategy.default_params())) is None:
+        raise ConfigError(f"'post.genome = \"center\"': strategy {strategy.name!r} has no centre (use \"best\")")
+    return post
+
+
+def build(raw: dict, devices=None) -> Experiment:
+    """Validate a resolved scenario dict and build everything it names (and its stages)."""
+    exp = _build_one(raw, devices)
+    stages = raw.get("stages", [])
+    if not isinstance(stages, list) or not all(isinstance(st, dict) for st in stages):
+        raise ConfigError("'stages' must be an array of tables [[stages]]")
+    last = 0
+    base = {k: v for k, v in raw.items() if k != "stages"}
+    for i, stage in enumerate(stages):
+        stage = dict(stage)
+        until = stage.pop("until", None)
+        if not isinstance(until, int) or isinstance(until, bool) or not last < until < exp.config["generations"]:
+            raise ConfigError(f"'stages[{i}].until' must be an integer in ({last}, {exp.config['generations']}), "
+                              f"got {until!r}")  # fmt: skip
+        for key in stage:
+            if key not in SECTIONS or key == "post":
+                raise ConfigError(f"unknown key 'stages[{i}].{key}' (a stage changes: task, policy, strategy, trainer)")
+        stage_exp = _build_one(config_lib.merge(base, stage), devices)
+        if stage_exp.strategy != exp.strategy or stage_exp.task.dim != exp.task.dim:
+            raise ConfigError(f"'stages[{i}]' must keep the strategy and the genome length of the run")
+        exp.stages.append((until, stage_exp))
+        last = until
+    if stages:
+        exp.config["stages"] = [dict(st) for st in stages]
+    return exp
+
+
+def _build_one(raw: dict, devices=None) -> Experiment:
+    cfg = _top_level(raw)
 
     # policy (optional: function tasks search the parameters directly)
     policy = None
@@ -263,7 +303,7 @@ def build(raw: dict, devices=None) -> Experiment:
         if "policy" not in task_accepts:
             raise ConfigError(f"task {task_name!r} takes no [policy] (it searches its parameters directly)")
         # a task may fix the policy's input/output sizes itself
-        fixed = tuple(getattr(task_factory, "policy_fixes", ()))
+        fixed = tuple(task_factory.policy_fixes)
         pvals = _check_keys("policy", policy_vals, _accepted(POLICIES[policy_name], exclude=fixed))
         policy = (policy_name, pvals)
     task_vals = _check_keys("task", task_vals, {k: v for k, v in task_accepts.items() if k != "policy"})
@@ -298,18 +338,22 @@ def build(raw: dict, devices=None) -> Experiment:
         trainer = Trainer(strategy, task, params=sparams, chunk=cfg["chunk"], devices=devices, **tvals)
     except ValueError as e:
         raise ConfigError(f"[trainer] {e}") from None
+    post = _post_section(raw, strategy)
+    if cfg["budget_eval_steps"] and _steps_per_generation_known(trainer) is None:
+        raise ConfigError(f"'budget_eval_steps': task {task_name!r} counts no evaluation steps")
 
     resolved = dict(cfg)
     resolved["task"] = {"name": task_name, **_public_fields(task, exclude=("policy",))}
     task_policy = getattr(task, "policy", None)
     if isinstance(task_policy, Policy):
         pname = next(n for n, c in POLICIES.items() if type(task_policy) is c)
-        fixed = tuple(getattr(task_factory, "policy_fixes", ()))
+        fixed = tuple(task_factory.policy_fixes)
         resolved["policy"] = {"name": pname, **_public_fields(task_policy, exclude=fixed)}
     resolved["strategy"] = {"name": strat_name, **_public_fields(strategy, exclude=("dim",)),
                             **_public_fields(sparams)}
     resolved["trainer"] = {"n_trials": trainer.n_trials, "aggregate": trainer.aggregate,
                            "common_trials": trainer.common_trials}
+    resolved["post"] = post
     return Experiment(resolved, task, task_policy, strategy, trainer)
 
 
@@ -328,6 +372,15 @@ def _public_fields(obj: Any, exclude: tuple[str, ...] = ()) -> dict:
     return out
 
 
+def _steps_per_generation_known(trainer: Trainer) -> str | None:
+    """How the loop counts evaluation steps: from a ``steps`` component, or fixed-length episodes."""
+    if "steps" in trainer.task.component_names:
+        return "component"
+    if trainer.task.episode_steps is not None:
+        return "fixed"
+    return None
+
+
 # -- the run directory -----------------------------------------------------------
 def _toml_value(v: Any) -> str:
     if isinstance(v, bool):
@@ -336,18 +389,65 @@ def _toml_value(v: Any) -> str:
         return json.dumps(v)
     if isinstance(v, list):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
     if v is None:
         return '"none"'
+    if isinstance(v, float) and not math.isfinite(v):
+        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
     return repr(v)
 
 
 def to_toml(cfg: dict) -> str:
-    lines = [f"{k} = {_toml_value(v)}" for k, v in cfg.items() if not isinstance(v, dict)]
+    lines = [f"{k} = {_toml_value(v)}" for k, v in cfg.items() if not isinstance(v, (dict, list)) or
+             (isinstance(v, list) and not (v and all(isinstance(x, dict) for x in v)))]  # fmt: skip
     for k, v in cfg.items():
         if isinstance(v, dict):
             lines.append(f"\n[{k}]")
             lines += [f"{kk} = {_toml_value(vv)}" for kk, vv in v.items() if vv is not None]
+    for k, v in cfg.items():
+        if isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
+            for item in v:
+                lines.append(f"\n[[{k}]]")
+                lines += [f"{kk} = {_toml_value(vv)}" for kk, vv in item.items()]
     return "\n".join(lines) + "\n"
+
+
+def _rows(piece: dict[str, np.ndarray], replications: int) -> dict[str, np.ndarray]:
+    """A chunk's history as rows of the metrics log: [n] as it is; [R, n] -> generation-major rows."""
+    if replications == 1:
+        return piece
+    n = piece["generation"].shape[1]
+    rows = {"replication": np.tile(np.arange(replications), n)}
+    rows.update({k: np.asarray(v).T.reshape(-1) for k, v in piece.items()})
+    return rows
+
+
+def _eval_steps(exp: Experiment, piece: dict[str, np.ndarray]) -> np.ndarray:
+    """Evaluation (control) steps each generation of the chunk simulated: f32[(R,) n]."""
+    trainer = exp.trainer
+    how = _steps_per_generation_known(trainer)
+    episodes = trainer.n_teams * trainer.n_trials
+    if how == "component":
+        return np.asarray(piece["mean/steps"], np.float64) * episodes
+    if how == "fixed":
+        return np.full(np.shape(piece["generation"]), float(episodes * trainer.task.episode_steps))
+    return np.zeros(np.shape(piece["generation"]))
+
+
+def _best_genomes(exp: Experiment, state) -> tuple[np.ndarray, np.ndarray]:
+    """Best-so-far genome(s) and their fitness: f32[(R,) dim], f32[(R,)]."""
+    if exp.replications == 1:
+        theta, fitness = exp.strategy.best(state.strategy_state)
+    else:
+        theta, fitness = jax.vmap(exp.strategy.best)(state.strategy_state)
+    return np.asarray(theta), np.asarray(fitness)
+
+
+def _center_genomes(exp: Experiment, state) -> np.ndarray:
+    if exp.replications == 1:
+        return np.asarray(exp.strategy.center(state.strategy_state))
+    return np.asarray(jax.vmap(exp.strategy.center)(state.strategy_state))
 
 
 def run(
@@ -356,73 +456,156 @@ def run(
     *,
     resume_from: Path | None = None,
     progress: Callable[[dict], None] | None = None,
+    post_only: bool = False,
+    draw: bool = True,
 ) -> dict:
-    """Run (or resume) an experiment into ``out_dir``; returns a summary dict."""
+    """Run (or resume) an experiment into ``out_dir``; returns the summary dict.
+
+    With ``replications = R > 1`` the R evolutions run together (one more ``vmap``
+    axis of the compiled chunk, :meth:`Trainer.run_many`). The run stops after the
+    chunk that crosses ``budget_s`` or ``budget_eval_steps`` (``summary.json`` says
+    so; ``--resume`` goes on). Earlier ``[[stages]]`` run with their own task keys on
+    the same strategy state; at a switch the best-so-far is forgotten. With
+    ``[post] episodes > 0`` each replication's genome is post-evaluated at the end.
+    ``post_only`` skips the evolution (a finished or stopped run post-evaluated again).
+    """
+    out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     ckpt_dir = out_dir / "checkpoints"
     log = metrics_io.MetricsLog(out_dir / "metrics.jsonl")
-    trainer = exp.trainer
     cfg = exp.config
-    state = trainer.init(jax.random.key(cfg["seed"]))
+    n_rep = exp.replications
+    key = jax.random.key(cfg["seed"])
+    if n_rep == 1:
+        state = exp.trainer.init(key)
+    else:
+        state = exp.trainer.init_many(jax.random.split(key, n_rep))
+    eval_steps = np.zeros(n_rep)
 
     if resume_from is not None:
         try:
             state, meta = checkpoint.load(resume_from, state)
         except checkpoint.CheckpointError as e:
-            raise ConfigError(str(e)) from None
-        log.truncate(int(meta["generation"]))
+            raise ConfigError(f"{e} (another scenario, profile or number of replications?)") from None
+        done = int(meta["generation"])
+        eval_steps = np.asarray(meta.get("eval_steps", eval_steps), np.float64).reshape(n_rep)
+        log.truncate(done)
     else:
         if log.path.exists():
             log.path.unlink()
         (out_dir / "config.toml").write_text(to_toml(cfg))
         (out_dir / "config.json").write_text(json.dumps(cfg, indent=2) + "\n")
+        done = 0
 
-    done = int(state.generation)
-    remaining = cfg["generations"] - done
-    timing = open(out_dir / "timing.jsonl", "a")
-    t_last = [time.perf_counter()]
+    t_start = time.perf_counter()
+    stopped = None
+    with open(out_dir / "timing.jsonl", "a") as timing:
+        while done < cfg["generations"] and not post_only:
+            if cfg["budget_s"] and time.perf_counter() - t_start >= cfg["budget_s"]:
+                stopped = f"wall-clock budget of {cfg['budget_s']:g} s"
+                break
+            if cfg["budget_eval_steps"] and eval_steps.min() >= cfg["budget_eval_steps"]:
+                stopped = f"evaluation-step budget of {cfg['budget_eval_steps']:g}"
+                break
+            stage, stage_end = exp.stage_at(done)
+            if exp.stages and done > 0 and stage is not exp.stage_at(done - 1)[0]:
+                forget = exp.strategy.forget_best if n_rep == 1 else jax.vmap(exp.strategy.forget_best)
+                state = dataclasses.replace(state, strategy_state=forget(state.strategy_state))
+            n = min(cfg["chunk"], stage_end - done)
+            t0 = time.perf_counter()
+            runner = stage.trainer.run if n_rep == 1 else stage.trainer.run_many
+            state, piece = runner(state, n)
+            seconds = time.perf_counter() - t0
+            steps = _eval_steps(stage, piece)
+            cumulative = eval_steps.reshape((n_rep, 1) if n_rep > 1 else (1,))[..., -1:] + np.cumsum(steps, axis=-1)
+            piece["eval_steps"] = cumulative
+            eval_steps = np.asarray(cumulative[..., -1], np.float64).reshape(n_rep)
+            if exp.stages:
+                piece["stage"] = np.full(np.shape(piece["generation"]), [u for u, _ in exp.stages].index(stage_end)
+                                         if stage is not exp else len(exp.stages))  # fmt: skip
+            log.append(_rows(piece, n_rep))
+            done += n
+            evals = n * exp.strategy.evals_per_generation * n_rep
+            timing.write(json.dumps({"generation": done, "seconds": seconds, "generations": n,
+                                     "evals_per_s": evals / max(seconds, 1e-9),
+                                     "eval_steps_per_s": float(steps.sum()) / max(seconds, 1e-9)}) + "\n")
+            timing.flush()
+            if done % cfg["checkpoint_every"] == 0 or done == cfg["generations"] or (
+                    cfg["budget_s"] or cfg["budget_eval_steps"]):  # a budgeted run may stop after any chunk
+                checkpoint.save(checkpoint.checkpoint_path(ckpt_dir, done), state,
+                                meta={"generation": done, "scenario": cfg["name"], "eval_steps": eval_steps.tolist()})
+            if progress is not None:
+                last = {k: float(np.mean(np.asarray(v)[..., -1])) for k, v in piece.items()}
+                progress({**last, "evals_per_s": evals / max(seconds, 1e-9), "n": n,
+                          "eval_steps": float(eval_steps.mean())})
 
-    def on_chunk(st, piece):
-        log.append(piece)
-        gen = int(st.generation)
-        now = time.perf_counter()
-        n = len(piece["generation"])
-        evals = int(piece["evaluations"][-1] - (piece["evaluations"][0] - trainer.strategy.evals_per_generation))
-        rec = {"generation": gen, "seconds": now - t_last[0], "evals_per_s": evals / max(now - t_last[0], 1e-9),
-               "generations": n}
-        t_last[0] = now
-        timing.write(json.dumps(rec) + "\n")
-        timing.flush()
-        if gen % cfg["checkpoint_every"] == 0 or gen == cfg["generations"]:
-            checkpoint.save(checkpoint.checkpoint_path(ckpt_dir, gen), st,
-                            meta={"generation": gen, "scenario": cfg["name"]})
-        if progress is not None:
-            progress({**{k: v[-1] for k, v in piece.items()}, "evals_per_s": rec["evals_per_s"], "n": n})
-
-    try:
-        if remaining > 0:
-            state, _ = trainer.run(state, remaining, callback=on_chunk)
-    finally:
-        timing.close()
-
-    theta, best_fitness = trainer.best(state)
+    theta, best_fitness = _best_genomes(exp, state)
     np.save(out_dir / "best_genome.npy", theta)
-    rows = metrics_io.read_metrics(log.path)
+    generations = int(np.max(np.asarray(state.generation)))
     summary = {
         "scenario": cfg["name"],
-        "generations": int(state.generation),
-        "evaluations": int(state.evaluations),
-        "episodes": int(state.episodes),
-        "best_fitness": best_fitness,
+        "replications": n_rep,
+        "generations": generations,
+        "generations_planned": cfg["generations"],
+        "complete": generations >= cfg["generations"],
+        "stopped_by": stopped,
+        "evaluations": int(np.max(np.asarray(state.evaluations))),
+        "episodes": int(np.max(np.asarray(state.episodes))),
+        "eval_steps": float(eval_steps.mean()),
+        "best_fitness": float(np.max(best_fitness)),
     }
-    true_fitness = getattr(exp.task, "true_fitness", None)
+    true_fitness = exp.task.true_fitness
     if true_fitness is not None:
-        summary["best_true_fitness"] = float(true_fitness(jax.numpy.asarray(theta)[None])[0])
+        summary["best_true_fitness"] = float(np.max(np.asarray(true_fitness(jnp.atleast_2d(jnp.asarray(theta))))))
     (out_dir / "best.json").write_text(json.dumps({**summary, "theta": theta.tolist()}, indent=2) + "\n")
+    if cfg["post"]["episodes"] > 0:
+        summary["post_fitness_mean"] = _post_evaluate(exp, state, out_dir, best_fitness, generations)
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    rows = metrics_io.read_metrics(log.path) if log.path.exists() else []
     if rows:
         plots.fitness_curve(rows, out_dir / "fitness.png", title=cfg["name"])
-    # Tasks that can draw themselves show the best controller at work.
-    render = getattr(exp.task, "render_best", None)
-    if render is not None:
-        summary["pictures"] = [str(p) for p in render(out_dir, jax.numpy.asarray(theta), jax.random.key(cfg["seed"]))]
+    if draw:  # the best controller at work, for tasks that can draw themselves
+        i_best = int(np.argmax(best_fitness)) if n_rep > 1 else None
+        best = theta if i_best is None else theta[i_best]
+        render = getattr(exp.task, "render_best", None)
+        if render is not None:
+            summary["pictures"] = [str(p) for p in render(out_dir, jnp.asarray(best), jax.random.key(cfg["seed"]))]
     return summary
+
+
+def _post_evaluate(exp: Experiment, state, out_dir: Path, best_fitness: np.ndarray, generation: int) -> float:
+    """Each replication's genome over ``post.episodes`` fresh episodes -> post.jsonl; their mean."""
+    post = exp.config["post"]
+    genome = post["genome"]
+    theta = _best_genomes(exp, state)[0] if genome == "best" else _center_genomes(exp, state)
+    theta = np.atleast_2d(theta)
+    seed = post.get("seed", exp.seed + 1)  # episodes the evolution never saw
+    fitness, components = jax.device_get(post_evaluate(exp.task, theta, jax.random.key(seed), post["episodes"],
+                                                       post.get("batch")))  # fmt: skip
+    best_fitness = np.atleast_1d(best_fitness)
+    with open(out_dir / "post.jsonl", "w") as f:
+        for r in range(theta.shape[0]):
+            row = {"replication": r, "generation": generation, "genome": genome, "episodes": post["episodes"],
+                   "seed": seed, "fitness_during_evolution": float(best_fitness[r]),
+                   "post_fitness_mean": float(np.mean(fitness[r])), "post_fitness_std": float(np.std(fitness[r])),
+                   "post_fitness": np.asarray(fitness[r]).tolist(),
+                   **{f"post_{k}": float(np.mean(v[r])) for k, v in components.items()}}  # fmt: skip
+            f.write(json.dumps(row) + "\n")
+    np.save(out_dir / "post_genome.npy", theta if exp.replications > 1 else theta[0])
+    return float(np.mean(fitness))
+
+
+def read_run(out_dir: Path) -> dict:
+    """A finished (or stopped) run directory: summary, metrics rows, post rows, config."""
+    out_dir = Path(out_dir)
+
+    def jsonl(name):
+        path = out_dir / name
+        return metrics_io.read_metrics(path) if path.exists() else []
+
+    return {
+        "summary": json.loads((out_dir / "summary.json").read_text()),
+        "config": json.loads((out_dir / "config.json").read_text()),
+        "metrics": jsonl("metrics.jsonl"),
+        "post": jsonl("post.jsonl"),
+    }

@@ -210,7 +210,7 @@ class Trainer:
         metrics.update(_finite_stats(raw_fitness))
         best_theta, best_fitness = strategy.best(sstate)
         metrics["best_so_far"] = best_fitness
-        true_fitness = getattr(self.task, "true_fitness", None)
+        true_fitness = self.task.true_fitness
         if true_fitness is not None:  # noisy benchmark tasks know the noise-free value
             metrics["best_so_far_true"] = true_fitness(best_theta[None])[0]
         i_best = jnp.argmax(fitness)

@@ -12,7 +12,7 @@ from mujoco import mjx
 from evojax_swarm.experiment import apply_overrides, build, load_scenario
 from evojax_swarm.physics.mjx import ants
 from evojax_swarm.tasks import TASKS, make_task
-from evojax_swarm.rollout import rollout
+from evojax_swarm.tasks.rollout import rollout
 from evojax_swarm.tasks.ant_aggregation import AntAggregation, AntWorld, pair_deviation
 
 # Short episodes, one physics step per control step: every MJX compile here is small.

@@ -95,7 +95,12 @@ def test_scenario_files_build(scenario):
     assert exp.task.dim == 26
 
 
-def test_render_best(tmp_path):
+def test_record_and_draw_best(tmp_path):
+    from evojax_swarm.io.pictures import draw_best
+
     task = make_task(NAME, n_agents=4, n_steps=10, heterogeneous=True)
-    paths = task.render_best(tmp_path, jnp.zeros(26), jax.random.key(0))
-    assert len(paths) == 1 and paths[0].exists() and paths[0].stat().st_size > 1000
+    rec = task.record(jax.random.key(0), jnp.zeros(26))
+    assert rec["position"].shape == (11, 4, 2) and rec["heading"].shape == (11, 4)
+    assert np.ndim(rec["fitness"]) == 0 and {"individual", "group", "overflow"} <= set(rec)
+    paths = draw_best(task, tmp_path, jnp.zeros(26), jax.random.key(0))
+    assert paths == [tmp_path / f"{NAME}_best.png"] and paths[0].stat().st_size > 1000

@@ -1,5 +1,5 @@
 """Khepera physics: IR ray casts against analytic distances, differential-drive
-kinematics, and PSO neighbourhoods from robot positions (hand example)."""
+kinematics, and PSO neighbourhoods from robot positions (hand examples)."""
 
 import math
 
@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from evojax_swarm.physics.active2d import box, box_arena, circle, circle_arena, diffdrive, no_shapes, raycast, union
-from evojax_swarm.strategies.pso import k_closest_neighbours, radius_neighbours
+from evojax_swarm.tasks.khepera import k_closest_neighbours, radius_neighbours
 
 R = diffdrive.KHEPERA_RADIUS
+T, F = True, False
 ray_shapes = jax.jit(raycast.ray_shapes)
 
 
@@ -155,7 +156,7 @@ def test_wall_and_robot_contacts_stop_a_robot():
     assert abs(float(pose.position[0, 0] + pose.position[1, 0])) < 1e-6  # symmetric
 
 
-# -- neighbourhoods from positions (pso helpers) ---------------------------------
+# -- neighbourhoods from positions (tasks.khepera, for a PSO's given topology) ---
 HAND = jnp.array([[0.0, 0.0], [0.1, 0.0], [0.45, 0.0], [0.52, 0.0], [2.0, 0.0]])
 
 
@@ -169,6 +170,41 @@ def test_two_closest_hand_example():
 
 def test_radius_40cm_hand_example():
     assert _sets(radius_neighbours(HAND, 0.4)) == [{0, 1}, {0, 1, 2}, {1, 2, 3}, {2, 3}, {4}]
+
+
+# Five robots on a line: x = 0, 1, 3, 7, 7.5.
+LINE = jnp.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0], [7.0, 0.0], [7.5, 0.0]])
+
+
+def test_two_closest_robots():
+    nb = jax.jit(k_closest_neighbours, static_argnums=1)(LINE, 2)
+    expected = np.array(
+        [
+            [T, T, T, F, F],  # 0: 1 (d=1), 2 (d=3)
+            [T, T, T, F, F],  # 1: 0 (d=1), 2 (d=2)
+            [T, T, T, F, F],  # 2: 1 (d=2), 0 (d=3)
+            [F, F, T, T, T],  # 3: 4 (d=.5), 2 (d=4)
+            [F, F, T, T, T],  # 4: 3 (d=.5), 2 (d=4.5)
+        ]
+    )
+    np.testing.assert_array_equal(nb, expected)
+    assert nb.sum(axis=1).tolist() == [3] * 5  # capacity: self + exactly k
+
+
+def test_robots_within_radius():
+    nb = jax.jit(radius_neighbours)(LINE, 2.0)
+    expected = np.array(
+        [
+            [T, T, F, F, F],
+            [T, T, T, F, F],  # d(1,2) = 2 exactly: in range
+            [F, T, T, F, F],
+            [F, F, F, T, T],
+            [F, F, F, T, T],
+        ]
+    )
+    np.testing.assert_array_equal(nb, expected)
+    # Pugh et al.'s 40 cm range, in metres (x = 0, .25, .75, 1.75, 1.875): robot 2 is alone.
+    np.testing.assert_array_equal(radius_neighbours(LINE * 0.25, 0.4).sum(axis=1), [2, 2, 1, 2, 2])
 
 
 def test_task_returns_neighbourhood_of_final_positions():

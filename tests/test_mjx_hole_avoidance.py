@@ -261,8 +261,8 @@ def test_zones_visited_by_any_sbot(task, pose_data):
         HoleAvoidance(zone_rule="wheel")
 
 
-def test_render_best_splits_the_sub_epochs(tmp_path, monkeypatch):
-    from evojax_swarm.io import replay
+def test_pictures_split_the_sub_epochs(tmp_path, monkeypatch):
+    from evojax_swarm.io import pictures, replay
 
     short = HoleAvoidance(e1_steps=3, e2_steps=4)
     drawn = {}
@@ -273,7 +273,9 @@ def test_render_best_splits_the_sub_epochs(tmp_path, monkeypatch):
 
     monkeypatch.setattr(replay, "plot_trajectories", plot)
     theta = jnp.zeros(short.dim).at[-2:].set(5.0)
-    png, html = short.render_best(tmp_path, theta, jax.random.key(0), n_trials=2)
+    recording = short.record(jax.random.key(0), theta, n_trials=2)
+    assert recording["qpos"].shape[:2] == (2, 8) and recording["f_e1"].shape == (2,)
+    png, html = pictures.draw(short, recording, tmp_path, np.asarray(theta))
     recs = drawn["recs"]
     assert len(recs) == 4 and [r.n_frames for r in recs] == [3, 5, 3, 5]
     assert [len(r.holes) for r in recs] == [0, 4, 0, 4] and "e2" in drawn["titles"][1]

@@ -11,10 +11,8 @@ from evojax_swarm.strategies.pso import (
     PSO,
     PSOParams,
     acceleration_weights,
-    k_closest_neighbours,
     local_best,
     position_step,
-    radius_neighbours,
     ring_neighbours,
     stop_at_walls,
     velocity_step,
@@ -55,41 +53,6 @@ def test_local_best_ties_and_unscored_neighbourhoods():
     nb = jnp.array([[T, T, F, F], [T, T, F, F], [F, F, T, T], [F, F, T, T]])
     lbest = jax.jit(local_best)(pbest_pos, pbest_fit, nb)
     np.testing.assert_array_equal(lbest[:, 0], [0, 0, 2, 3])  # unscored: own memory
-
-
-# Five robots on a line: x = 0, 1, 3, 7, 7.5.
-LINE = jnp.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0], [7.0, 0.0], [7.5, 0.0]])
-
-
-def test_two_closest_robots():
-    nb = jax.jit(k_closest_neighbours, static_argnums=1)(LINE, 2)
-    expected = np.array(
-        [
-            [T, T, T, F, F],  # 0: 1 (d=1), 2 (d=3)
-            [T, T, T, F, F],  # 1: 0 (d=1), 2 (d=2)
-            [T, T, T, F, F],  # 2: 1 (d=2), 0 (d=3)
-            [F, F, T, T, T],  # 3: 4 (d=.5), 2 (d=4)
-            [F, F, T, T, T],  # 4: 3 (d=.5), 2 (d=4.5)
-        ]
-    )
-    np.testing.assert_array_equal(nb, expected)
-    assert nb.sum(axis=1).tolist() == [3] * 5  # capacity: self + exactly k
-
-
-def test_robots_within_radius():
-    nb = jax.jit(radius_neighbours)(LINE, 2.0)
-    expected = np.array(
-        [
-            [T, T, F, F, F],
-            [T, T, T, F, F],  # d(1,2) = 2 exactly: in range
-            [F, T, T, F, F],
-            [F, F, F, T, T],
-            [F, F, F, T, T],
-        ]
-    )
-    np.testing.assert_array_equal(nb, expected)
-    # Pugh et al.'s 40 cm range, in metres (x = 0, .25, .75, 1.75, 1.875): robot 2 is alone.
-    np.testing.assert_array_equal(radius_neighbours(LINE * 0.25, 0.4).sum(axis=1), [2, 2, 1, 2, 2])
 
 
 # -- motion ----------------------------------------------------------------------

@@ -1,5 +1,8 @@
 """Recorded MJX trials and their pictures: poses, fitness, top view, the HTML replay in Chromium.
 
+The task records the frames (``CoordinatedMotion.record_trial``); :mod:`evojax_swarm.io.pictures`
+turns them into a :class:`~evojax_swarm.io.replay.Recording`.
+
 One short coordinated-motion trial (10 control steps, every 2nd recorded) is
 compiled once for the module; the trainer's ``evaluate`` for the same key and
 genome is compiled beside it, in a thread, so the two XLA compiles overlap.
@@ -17,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from evojax_swarm.io import replay
+from evojax_swarm.io import pictures, replay
 from evojax_swarm.tasks.coordinated_motion import CoordinatedMotion
 
 N_STEPS, EVERY = 10, 2
@@ -34,7 +37,7 @@ def trial():
     thetas = jnp.asarray(THETA)[None]
     with concurrent.futures.ThreadPoolExecutor(1) as pool:
         evaluate = pool.submit(lambda: jax.jit(task.evaluate).lower(key, thetas).compile())
-        rec = replay.record_trial(task, None, THETA, key, every=EVERY)
+        (rec,) = pictures.sbot_recordings(task, task.record_trial(key, THETA, every=EVERY))
         evaluation = evaluate.result()(key, thetas)
     return task, key, rec, float(evaluation.fitness[0])
 
@@ -78,7 +81,7 @@ def test_first_frame_is_the_reset_pose(trial):
 def test_every_must_divide_n_steps(trial):
     task = trial[0]
     with pytest.raises(ValueError, match="must divide"):
-        replay.record_trial(task, None, THETA, jax.random.key(0), every=3)
+        task.record_trial(jax.random.key(0), THETA, every=3)
 
 
 def _is_png(path):

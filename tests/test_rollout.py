@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from evojax_swarm import Trainer, experiment, make_strategy
-from evojax_swarm.rollout import EpisodeTask, rollout
+from evojax_swarm.tasks.rollout import EpisodeTask, rollout
 from evojax_swarm.tasks.base import TASKS, make_task, post_evaluate, register_task
 
 

@@ -22,7 +22,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from evojax_swarm import struct
-from evojax_swarm.experiment import SCENARIO_DIR, apply_overrides
+from evojax_swarm.config import apply_overrides, scenario_dir
+from evojax_swarm.io.report import device_label, markdown_table  # noqa: F401  (used by the experiments)
 from evojax_swarm.physics import active2d as a
 from evojax_swarm.physics.active2d import constants as C
 from evojax_swarm.tasks.morphobots import (
@@ -55,7 +56,7 @@ __all__ = [
     "persistence_label",
 ]
 
-PARAMS_DIR = SCENARIO_DIR / "morphobots"
+PARAMS_DIR = scenario_dir() / "morphobots"
 PROFILES = ("default", "quick", "full")
 #: the calibrated policy of Fig. 6 as a perceptron: go iff -P + 0.5 > 0, i.e. P < P_th = 0.5
 CALIBRATED_WEIGHTS = (-1.0, 0.5)
@@ -87,24 +88,6 @@ def load_params(name: str, profile: str = "default", overrides: Sequence[str] = 
     cfg["profile"] = profile
     cfg["name"] = name
     return cfg
-
-
-def device_label() -> str:
-    d = jax.devices()[0]
-    return f"{d.platform}:{getattr(d, 'device_kind', 'unknown')}".replace(" ", "_")
-
-
-def markdown_table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
-    def cell(v):
-        if isinstance(v, float):
-            if math.isnan(v):
-                return "–"
-            return f"{v:.3g}" if abs(v) < 1e4 else f"{v:.0f}"
-        return str(v)
-
-    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
-    lines += ["| " + " | ".join(cell(v) for v in row) + " |" for row in rows]
-    return "\n".join(lines)
 
 
 def write_results(out_dir, stem: str, records: list[dict], table: str, fig=None, notes: str = "") -> dict:

@@ -59,7 +59,7 @@ from evojax_swarm import experiment as exp_lib
 from evojax_swarm.experiments import common
 from evojax_swarm.io import checkpoint
 from evojax_swarm.physics.mjx.formations import SEMIRIGID_PIVOT_DEG  # semi-rigid links (180: free pivot)
-from evojax_swarm.rollout import rollout
+from evojax_swarm.tasks.rollout import rollout
 from evojax_swarm.tasks import post_evaluate
 
 Array = jax.Array

@@ -1,8 +1,9 @@
 """Pictures of MJX swarm-bot trials: a recorded episode, its top view, an HTML 3D replay.
 
-- :func:`record_trial` runs one jitted episode of any MJX :class:`EpisodeTask` (its
-  world has ``.data``, an ``mjx.Data``) and returns the body poses of every recorded
-  frame, the turret and chassis centres of every s-bot, and the fitness.
+- :func:`from_frames` turns the frames a task recorded (``qpos`` of every kept
+  control step, e.g. :meth:`~evojax_swarm.tasks.coordinated_motion.CoordinatedMotion.record_trial`)
+  into a :class:`Recording`: the body poses of every frame and the turret and
+  chassis centres of every s-bot.
 - :func:`plot_trajectories` draws the top view of Baldassarre et al. 2006 (IEEE
   TSMC-B), Fig. 9: each s-bot's path in a linear swarm-bot, the s-bots drawn at the
   start and (grey, as in the paper) at the end; one panel per trial; holes of the
@@ -20,7 +21,6 @@ runs kinematics, then integrates), so it lags ``qpos`` by one substep.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import html
 import json
 import math
@@ -28,14 +28,10 @@ import os
 from pathlib import Path
 from typing import Any, Sequence
 
-import jax
-import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from evojax_swarm.rollout import rollout
-
-__all__ = ["Recording", "record_trial", "plot_trajectories", "write_html_replay", "recording_html", "replay_payload"]
+__all__ = ["Recording", "from_frames", "plot_trajectories", "write_html_replay", "recording_html", "replay_payload"]
 
 #: turret radius when the model has no geom named ``turret{i}`` (the s-bot's 11.6 cm diameter)
 _TURRET_RADIUS = 0.058
@@ -88,35 +84,6 @@ class Recording:
 _PER_FRAME = ("time", "qpos", "xpos", "xquat", "turret_pos", "chassis_pos", "chassis_yaw")
 
 
-def _mj_model(task) -> mujoco.MjModel:
-    model = getattr(task, "mj_model", None)
-    if model is None:
-        model = getattr(getattr(task, "swarm", None), "model", None)
-    if not isinstance(model, mujoco.MjModel):
-        raise TypeError(
-            f"{type(task).__name__} has neither .mj_model nor .swarm.model (a mujoco.MjModel); "
-            "record_trial needs the host model to recompute body poses"
-        )
-    return model
-
-
-def _sbot_bodies(model: mujoco.MjModel, task) -> tuple[np.ndarray, np.ndarray]:
-    """Body ids of every s-bot's turret and chassis: the task's index tables, else by name."""
-    swarm = getattr(task, "swarm", None)
-    if swarm is not None and hasattr(swarm, "turret_body") and hasattr(swarm, "chassis_body"):
-        return np.asarray(swarm.turret_body), np.asarray(swarm.chassis_body)
-    turret, chassis = [], []
-    while True:
-        i = len(turret)
-        t = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"turret{i}")
-        c = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"chassis{i}")
-        if t < 0 or c < 0:
-            break
-        turret.append(t)
-        chassis.append(c)
-    return np.asarray(turret, np.int32), np.asarray(chassis, np.int32)
-
-
 def _turret_radius(model: mujoco.MjModel) -> float:
     g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "turret0")
     return float(model.geom_size[g, 0]) if g >= 0 else _TURRET_RADIUS
@@ -128,49 +95,29 @@ def _yaw(quat: np.ndarray) -> np.ndarray:
     return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
-@functools.lru_cache(maxsize=8)
-def _episode(task, every: int):
-    """The compiled recording episode of ``task``, one per (task, every): trials reuse it."""
+def from_frames(
+    model: mujoco.MjModel,
+    time: np.ndarray,
+    qpos: np.ndarray,
+    mocap_pos: np.ndarray | None,
+    *,
+    turret_body: Sequence[int],
+    chassis_body: Sequence[int],
+    fitness: float,
+    components: dict,
+    holes: Any = None,
+) -> Recording:
+    """A :class:`Recording` of recorded frames: body poses by C MuJoCo's kinematics.
 
-    @jax.jit
-    def episode(key, thetas):
-        fitness, components, frames = rollout(task, key, thetas, record_every=every)
-        # rollout's first world: reset takes the first half of the episode key.
-        first = task.reset(jax.random.split(key)[0])
-        qpos = jnp.concatenate([first.data.qpos[None], frames.data.qpos])
-        mocap = jnp.concatenate([first.data.mocap_pos[None], frames.data.mocap_pos])
-        return fitness, components, qpos, mocap
-
-    return episode
-
-
-def record_trial(task, policy, theta, key, every: int = 1) -> Recording:
-    """Run one jitted episode of ``theta`` and return its :class:`Recording`.
-
-    ``task``: an MJX :class:`~evojax_swarm.rollout.EpisodeTask` whose world has
-    ``.data`` (an ``mjx.Data``) and that exposes its ``mujoco.MjModel`` as
-    ``.mj_model`` or ``.swarm.model``. ``policy``: the controller, or ``None`` for
-    the task's own. ``theta``: f32[dim] (one genome on every robot) or
-    f32[team_size, dim]. ``key``: the trial key, as the trainer would pass it to
-    ``task.evaluate`` — the fitness is the one ``evaluate`` gives for it. ``every``:
-    record every ``every``-th control step (it must divide ``n_steps``).
+    ``model``: the host ``mujoco.MjModel`` of the task's MJX model; ``time``: f[F]
+    (s); ``qpos``: f[F, nq]; ``mocap_pos``: f[F, nmocap, 3] (or None without mocap
+    bodies); ``turret_body``, ``chassis_body``: the body ids of every s-bot's
+    turret and chassis; ``fitness`` and ``components`` (name -> float) of the trial;
+    ``holes`` as :func:`plot_trajectories` takes them.
     """
-    if policy is not None and policy != task.policy:
-        task = dataclasses.replace(task, policy=policy)
-    if every < 1:
-        raise ValueError(f"every must be >= 1, got {every}")
-    model = _mj_model(task)
-    thetas = jnp.asarray(theta, jnp.float32)
-    thetas = thetas[None] if thetas.ndim == 1 else thetas
-
-    try:
-        episode = _episode(task, every)
-    except TypeError:  # an unhashable task: compile without the cache
-        episode = _episode.__wrapped__(task, every)
-    fitness, components, qpos, mocap = jax.device_get(episode(key, thetas))
     qpos = np.asarray(qpos, np.float64)
-    if qpos.shape[1] != model.nq:
-        raise ValueError(f"the task's world has nq={qpos.shape[1]}, its MjModel nq={model.nq}")
+    if qpos.ndim != 2 or qpos.shape[1] != model.nq:
+        raise ValueError(f"qpos must be f[F, nq={model.nq}], got shape {qpos.shape}")
     data = mujoco.MjData(model)
     n_frames = qpos.shape[0]
     xpos = np.empty((n_frames, model.nbody, 3))
@@ -178,15 +125,14 @@ def record_trial(task, policy, theta, key, every: int = 1) -> Recording:
     for f in range(n_frames):
         data.qpos[:] = qpos[f]
         if model.nmocap:
-            data.mocap_pos[:] = mocap[f]
+            data.mocap_pos[:] = mocap_pos[f]
         mujoco.mj_kinematics(model, data)
         xpos[f] = data.xpos
         xquat[f] = data.xquat
-    turret, chassis = _sbot_bodies(model, task)
-    frame_dt = every * float(getattr(task, "control_dt", 1.0))
+    turret, chassis = np.asarray(turret_body, np.int32), np.asarray(chassis_body, np.int32)
     return Recording(
         model=model,
-        time=np.arange(n_frames) * frame_dt,
+        time=np.asarray(time, np.float64),
         qpos=qpos,
         xpos=xpos,
         xquat=xquat,
@@ -194,9 +140,9 @@ def record_trial(task, policy, theta, key, every: int = 1) -> Recording:
         chassis_pos=xpos[:, chassis],
         chassis_yaw=_yaw(xquat[:, chassis]),
         turret_radius=_turret_radius(model),
-        fitness=float(np.asarray(fitness).reshape(-1)[0]),
-        components={k: float(np.asarray(v).reshape(-1)[0]) for k, v in components.items()},
-        holes=getattr(task, "holes", None),
+        fitness=float(fitness),
+        components={k: float(v) for k, v in components.items()},
+        holes=holes,
     )
 
 

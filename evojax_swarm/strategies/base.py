@@ -99,6 +99,15 @@ class Strategy:
         """The strategy's reported best: (theta f32[dim], its fitness estimate)."""
         return state.best_theta, state.best_fitness
 
+    def center(self, state: Any) -> Array | None:
+        """The search distribution's centre, f32[dim], for strategies that have one (else None)."""
+        return None
+
+    def forget_best(self, state: Any) -> Any:
+        """The state with its best-so-far forgotten (a run that switches fitness mid-way:
+        a best scored under the first fitness must not outrank every later one)."""
+        return struct.replace(state, best_fitness=jnp.full_like(state.best_fitness, -jnp.inf))
+
     @property
     def evals_per_generation(self) -> int:
         """Candidate evaluations one ``ask`` asks for (rows it returns)."""

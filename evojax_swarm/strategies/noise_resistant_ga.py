@@ -144,6 +144,10 @@ class NoiseResistantGA(GeneticStrategy):
         """Aggregated fitness of every member: ``f32[mu]``."""
         return aggregate_fitness(state.fitness_sum, state.fitness_min, state.evaluations, self.aggregate)
 
+    def forget_best(self, state: NoiseResistantGAState) -> NoiseResistantGAState:
+        """Nothing to forget: the best is the member with the highest aggregate, recomputed each time."""
+        return state
+
     def best(self, state: NoiseResistantGAState) -> tuple[Array, Array]:
         """The member with the highest aggregated fitness: (theta ``f32[dim]``, its aggregate)."""
         aggregate = self.member_fitness(state)

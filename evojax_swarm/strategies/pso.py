@@ -23,8 +23,10 @@ at ``init`` from the static ``topology``:
 - ``"ring"``: ``ring_k`` particles on each side by index (Pugh et al.'s default,
   "ring topology, 2 neighbours", seed 000 line 340, is ``ring_k=1``);
 - ``"given"``: the task supplies the mask on every ``tell`` (communication-based
-  neighbourhoods on robots: :func:`k_closest_neighbours` for "the two closest
-  robots", :func:`radius_neighbours` for "all robots within 40 cm").
+  neighbourhoods on robots, computed by the task from the robots' positions:
+  :func:`~evojax_swarm.tasks.khepera.k_closest_neighbours` for "the two closest
+  robots", :func:`~evojax_swarm.tasks.khepera.radius_neighbours` for "all robots
+  within 40 cm").
 
 Any topology accepts ``tell(..., neighbours=mask)``; the mask replaces the state's.
 
@@ -60,8 +62,6 @@ __all__ = [
     "PSOParams",
     "PSOState",
     "ring_neighbours",
-    "k_closest_neighbours",
-    "radius_neighbours",
     "local_best",
     "velocity_update",
     "acceleration_weights",
@@ -82,40 +82,6 @@ def ring_neighbours(n: int, k: int) -> Array:
     index = jnp.arange(n)
     offset = (index[None, :] - index[:, None]) % n  # how far j is ahead of i
     return (offset <= k) | (offset >= n - k)
-
-
-def _squared_distances(positions: Array) -> Array:
-    delta = positions[:, None, :] - positions[None, :, :]
-    return jnp.sum(delta * delta, axis=-1)
-
-
-def k_closest_neighbours(positions: Array, k: int) -> Array:
-    """Self plus the ``k`` nearest other robots (capacity-limited communication).
-
-    positions: f32[n, 2] (any trailing dimension works). Returns bool[n, n].
-    Ties in distance go to the lower index (``lax.top_k`` is stable). ``k`` is
-    static and must satisfy ``0 <= k < n``.
-    """
-    n = positions.shape[0]
-    if not 0 <= k < n:
-        raise ValueError(f"k must be in [0, {n}), got {k}")
-    d2 = _squared_distances(positions)
-    # Self is listed separately, so it must not take one of the k places.
-    d2 = jnp.where(jnp.eye(n, dtype=bool), jnp.inf, d2)
-    _, nearest = jax.lax.top_k(-d2, k)  # int[n, k]
-    chosen = jnp.zeros((n, n), bool).at[jnp.arange(n)[:, None], nearest].set(True)
-    return chosen | jnp.eye(n, dtype=bool)
-
-
-def radius_neighbours(positions: Array, radius: float | Array) -> Array:
-    """Self plus every robot within ``radius`` (range-limited communication).
-
-    positions: f32[n, 2]; radius in the same unit (Pugh et al.: 0.4 m).
-    Distance exactly ``radius`` counts as in range. Returns bool[n, n].
-    """
-    n = positions.shape[0]
-    within = _squared_distances(positions) <= jnp.square(radius)
-    return within | jnp.eye(n, dtype=bool)
 
 
 def local_best(pbest_pos: Array, pbest_fit: Array, neighbours: Array) -> Array:

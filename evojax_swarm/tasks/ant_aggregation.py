@@ -40,142 +40,74 @@ Joints j = 0..7 are hip_1, ankle_1, ..., hip_4, ankle_4; output j drives joint j
 (motor value m_j clipped to [-1, 1], torque 150 m_j N m). angle_to_target =
 atan2(t_y - y, t_x - x) - yaw, with (x, y) the ant's position: the mean of the
 centres of mass of its 13 bodies (AntBullet's ``body_xyz``), and the walk target
-t = (1000, 0) m (AntBullet's, shared by the five ants: they walk towards +x).
-A foot touches the floor when its sphere penetrates it (the contact MuJoCo makes).
+t = ``target`` = (1000, 0) m (AntBullet's, shared by the five ants: they walk towards
++x). A foot touches the floor when its sphere penetrates it (the contact MuJoCo makes).
 Positions and foot contacts are read from the last physics substep's kinematics
 (4 ms old); heights, attitudes and velocities from the current state.
 
-Fitness (per control step, per ant i, summed over the episode; eqs. 2-6):
-
-- P_i = ||pos_i(t) - pos_i(t-1)|| / dt: eq. 2's displacement in AntBullet's
-  units (its progress is a potential difference divided by the control step;
-  the paper's reported fitness, ~1770 over at most 1000 steps with J ~ -0.25 per
-  step, needs P ~ 2 per step: metres per second, not metres per 16.5 ms step).
-  ``progress = "target"`` instead rewards AntBullet's progress towards the target,
-  (|t - pos(t-1)| - |t - pos(t)|) / dt, the reading under which the paper's
-  "moving towards mates decreases P" holds;
-- D_i = exp(-100 mean_{j != i} |1.5 m - d_ij|) (eq. 5), d_ij the planar distance;
-- S_i = -0.01 mean_j m_j^2 (eq. 3);  J_i = -0.1 N_j, N_j the joints of ant i
-  with |scaled position| > 0.99 (eq. 4, AntBullet's joints-at-limit count);
-- F = (1/N) sum_i (P_i + D_i + S_i + J_i) (eq. 6, no 0.01 bonus).
-
-Every component is returned on its own (``components``: F, P, D, S, J, D_wide,
-steps, fallen; means over the five ants of episode sums), so the trainer logs them
-per generation (``mean/P`` ...).
-
-``fitness_variant = "cohesion"`` (ours). Why eq. 6 cannot produce aggregation:
-(a) the kernel: exp(-100 x) is 1/e at a mean deviation of 1 cm. Five planar ants
-cannot all keep their four mates at 1.5 m: at most one of them (the centre of a
-cross of arm 1.5 m) can, so the swarm-mean D is at most ~0.2 per step, and the
-2 m start cross gives exp(-50) ~ 2e-22: no gradient anywhere an ES can sample,
-against P ~ 2 per step. (b) The terms add: locomotion pays the same whether an
-ant walks with its mates or away from them. The variant fixes both:
-D_wide_i = exp(-mean_{j != i} |1.5 - d_ij| / w), w = ``kernel_width`` = 0.5 m (the
-start cross gets 0.37 for the centre ant, 0.06 for the others, and every 10 cm
-of drift changes it by ~20%), and it *gates* locomotion::
-
-    F_cohesion = (1/N) sum_i (P_i * D_wide_i + S_i + J_i)
-
-so an ant is paid for walking in proportion to how well it keeps the target
-distance from its mates: drifting away or scattering lowers everyone's pay, and
-aggregation becomes the way to earn locomotion reward, not its competitor. A
-swarm that stands still earns nothing from cohesion alone, so the optimum is to
-locomote *together*. Note that Table 2 gives an ant no sensor of its mates (only
-proprioception and the target bearing): under either fitness the homogeneous
-controller can keep the swarm together only by making every ant walk the same
-straight course at the same speed (which the variant rewards and eq. 6 does not),
-or through contacts; a nearer common ``target`` makes the courses converge.
-
-On the CPU (one replication, 80 generations, ``benchmarks/results/mjx_ants_cpu``)
-the cohesion variant did not learn to walk: at the start cross the gate is ~0.12,
-so locomotion pays an eighth of what it pays under eq. 6 while J (~-0.7 per step
-for a random controller) is untouched, and the cheapest gain is to fall early.
-
-``fitness_variant = "formation"`` (ours, second attempt) keeps the gate but measures
-it against the start::
-
-    G_i = exp(-(dev_i(t) - dev_i(0)) / w),   F_formation = (1/N) sum_i (P_i * G_i + S_i + J_i)
-
-dev_i = mean_{j != i} |1.5 - d_ij| (eq. 5's exponent), dev_i(0) at the reset. At the
-start G = 1, so the first generations see eq. 6 without D (which is zero there
-anyway); then every 10 cm an ant's mean distance error grows costs it ~18% of its
-locomotion pay, and every 10 cm it shrinks adds ~22%
-(G is not capped: an outer ant of the 2 m cross that closed to the 1.5 m target
-distance would earn exp(1.41 / 0.5) ~ 17 times eq. 6's P). Scattering, eq. 6's
-outcome (Fig. 5), becomes the costly course, tightening the formation the paid one.
-``gate_max = 1`` (scenario ``ant_aggregation_formation_cap``) caps G: scattering
-costs, tightening earns nothing extra (and the swarm average of an uncapped,
-convex gate rewards ants moving apart unevenly).
-
-On the CPU neither form learned to walk in 50-100 generations (one replication
-each, ``benchmarks/results/mjx_ants_cpu``): both settle, like "cohesion", on
-lunges that end in a fall after ~100-250 steps, where under eq. 6 the best of a
-generation walks all 1000 steps (P > 500) in 39 of 80 generations from the 10th.
-A gate that shrinks the locomotion pay while the early gaits still scatter the
-ants makes a long walk worth less, against the per-step penalty J, than a short
-lunge; eq. 6's sum is immune to that.
-
-Two answers to that (ours, third attempt). ``gate_penalty = true`` (scenario
-``ant_aggregation_formation_net``, with ``gate_max = 1``) gates J with P::
-
-    F_net = (1/N) sum_i (G_i * (P_i + J_i) + S_i)
-
-so a gait that earns more than its joint-limit penalty (P + J > 0 per step; an
-evolved eq. 6 walker has P ~ 0.9 and J ~ -0.37) is worth walking for however far
-it scatters the swarm, while keeping the formation still scales its net pay.
-``benchmarks/mjx_ants.py``'s ``staged`` variant instead evolves under eq. 6 first
-and switches to ``formation_cap`` after ``--stage-generations`` generations, from
-the same ES state. On the CPU (one replication each, ``benchmarks/results/README.md``)
-``formation_net`` learned to walk, faster than eq. 6 (the best of a generation walked
-all 1000 steps in 44 of 60 generations), but its ants scattered about as fast as
-eq. 6's; ``staged`` lost its eq. 6 walk within a few generations of the switch and
-settled on formation_cap's lunges.
-
-Fourth attempt (ours): the sensors, not the kernel. Table 2 gives an ant no sensor
-of its mates, and the one input that depends on where an ant stands, the bearing
-to the target, is the same for all five when the target is AntBullet's, 1000 m
-away: the ants 4 m apart across the cross see it 0.004 rad apart, under the
-U(-0.1, 0.1) input noise. One genome cloned on five ants that see the same inputs
-walks five parallel courses at best, whatever the fitness pays for. Scenario
-``ant_aggregation_rendezvous`` puts a shared waypoint 10 m ahead of the cross
-(``target = (10, 0)``), rewards progress towards it (``progress = "target"``), and
-adds eq. 5's kernel widened from 1 cm to ``kernel_width`` = 50 cm
-(``fitness_variant = "wide"``)::
-
-    F_wide = (1/N) sum_i (P_i + D_wide_i + S_i + J_i),   D_wide_i = exp(-dev_i / w)
-
-Now the outer ants see the waypoint up to atan(2 / 10) = 0.2 rad off the centre
-ant's bearing, so steering at it makes the courses converge while the swarm walks;
-D_wide (0.12 per step on the start cross, up to ~0.6 for a tight group) pays for
-staying together, alive, once there. ``ant_aggregation_rendezvous_eq6`` is the
-control: the same waypoint under eq. 6's 1 cm kernel. On the CPU (one replication
-each, ``benchmarks/results/README.md``) both settled on lunges towards the waypoint
-that fall after ~100 steps, and so did a run staged from the formation_net walker:
-the bearing is used, but no walk that survives being steered evolved in 50-115
-generations.
-
-Fifth attempt (ours): give the ants a sensor of their mates, the "communication
-mechanisms among the agents" the paper's §6 proposes. ``mate_sensor = true`` appends
-three inputs to Table 2's 28 (the policy becomes 31 -> 50 tanh -> 8)::
+``mate_sensor = true`` (ours: the "communication mechanisms among the agents" the
+paper's §6 proposes; Table 2 gives an ant no sensor of its mates) appends three inputs,
+a range-and-bearing sensor like the e-puck's board, with the same input noise (the
+policy becomes 31 -> 50 tanh -> 8)::
 
     28, 29   sin, cos of the bearing of the centroid of the ant's four mates, in its
              heading frame (atan2 of c_i - pos_i, minus yaw), c_i = mean_{j != i} pos_j
     30       the range |c_i - pos_i| (m)
 
-(a range-and-bearing sensor, like the e-puck's range-and-bearing board; the same input noise).
-Scenario ``ant_aggregation_mates`` pairs it with the "wide" fitness and AntBullet's
-far target and eq. 2's displacement: F = P + D_wide + S + J, the two fixes of the
-argument above at once, the kernel a gradient, the sensor the means to follow it,
-while eq. 6's locomotion pay is untouched (nothing gates it, and walking towards a
-mate earns the same P as walking anywhere else). The control, ``benchmarks/mjx_ants.py``'s
-``wide`` variant, is the same scenario with ``mate_sensor = false``. With the sensor the
-ants end their episodes nearer each other than they started, blind they end farther
-apart (measurements: ``benchmarks/results/README.md``, "Fifth attempt").
+Fitness components (per control step, per ant i, summed over the episode; eqs. 2-5):
 
-Besides the fitness components, ``finalize`` logs two numbers that are not scored:
-``travel``, how far the swarm's centre got from where it started (a walk, not a shuffle
-on the spot), and ``spread``, the mean distance between two ants where the episode
-ended (2.73 m on the start cross; aggregated ants are nearer).
+- P_i, the locomotion reward, read as ``progress`` says (``ANT_PROGRESS``):
+  ``"displacement"``, ||pos_i(t) - pos_i(t-1)|| / dt: eq. 2's displacement in
+  AntBullet's units (its progress is a potential difference divided by the control
+  step; the paper's reported fitness, ~1770 over at most 1000 steps with J ~ -0.25 per
+  step, needs P ~ 2 per step: metres per second, not metres per 16.5 ms step);
+  ``"target"``, AntBullet's progress towards the target, (|t - pos(t-1)| - |t - pos(t)|)
+  / dt, the reading under which the paper's "moving towards mates decreases P" holds.
+  It is a key of its own because it is orthogonal to how the terms combine: eq. 6 and
+  the ``wide`` fitness are each used with both readings;
+- D_i = exp(-100 dev_i) (eq. 5), dev_i = mean_{j != i} |1.5 m - d_ij| (``kernel_rate``,
+  ``target_distance``), d_ij the planar distance;
+- D_wide_i = exp(-dev_i / w), eq. 5's kernel widened from 1 cm to w = ``kernel_width``
+  = 0.5 m (ours);
+- G_i = min(exp(-(dev_i(t) - dev_i(0)) / w), ``gate_max``), dev_i(0) at the reset: the
+  change of the distance error since the start (ours; G = 1 at the start);
+- S_i = -0.01 mean_j m_j^2 (eq. 3);  J_i = -0.1 N_j, N_j the joints of ant i
+  with |scaled position| > 0.99 (eq. 4, AntBullet's joints-at-limit count).
+
+The fitness F = (1/N) sum_i F_i is the mean over the ants of one named function of
+these components (``fitness``, ``ANT_FITNESS``; written for one step of one ant and
+vmapped). Eq. 6 cannot produce aggregation: exp(-100 x) is 1/e at a mean deviation of
+1 cm (exp(-50) ~ 2e-22 on the 2 m start cross: no gradient an ES can sample), and its
+terms add, so walking pays the same with the mates or away from them. The variants
+widen the kernel, gate the locomotion pay with it, or both:
+
+- ``eq6`` (the paper, eq. 6 without eq. 1's 0.01 bonus): F_i = P_i + D_i + S_i + J_i;
+- ``wide`` (ours): P + D_wide + S + J: eq. 6 with the widened kernel, so staying
+  together has a gradient while nothing gates locomotion;
+- ``cohesion`` (ours): P D_wide + S + J: an ant is paid for walking in proportion to
+  how well it keeps the target distance, so aggregating earns locomotion pay instead
+  of competing with it;
+- ``cohesion_net`` (ours): (P + J) D_wide + S: as ``cohesion``, the joint-limit penalty
+  gated with the locomotion pay;
+- ``formation`` (ours): P G + S + J: the gate measured against the start, so the first
+  generations see eq. 6 without D, scattering costs and tightening earns (``gate_max``
+  = 1: scattering costs, tightening earns nothing extra);
+- ``formation_net`` (ours): G (P + J) + S: a gait that earns more than its joint-limit
+  penalty pays however far the ants scatter, and keeping the formation scales its net pay.
+
+A nearer shared ``target`` (a waypoint 10 m ahead of the cross, with ``progress =
+"target"``) makes the bearing input differ between the ants (up to atan(2 / 10) =
+0.2 rad for the outer ones; 1000 m away they see it 0.004 rad apart, under the input
+noise), so one cloned controller can steer their courses together.
+
+Every component is returned on its own (``components``: F, P, D, S, J, D_wide, G, PD,
+PG, steps, fallen; means over the ants of episode sums), so the trainer logs them per
+generation (``mean/P`` ...). Besides them, ``finalize`` logs two numbers that are not
+scored: ``travel``, how far the swarm's centre got from where it started (a walk, not a
+shuffle on the spot), and ``spread``, the mean distance between two ants where the
+episode ended (2.73 m on the start cross; aggregated ants are nearer).
+
+Runs, results and the history of these variants: ``benchmarks/results/ANTS_HISTORY.md``.
 """
 
 from __future__ import annotations
@@ -183,7 +115,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -193,15 +124,13 @@ from mujoco import mjx
 from evojax_swarm import struct
 from evojax_swarm.physics.mjx import ants as ants_lib
 from evojax_swarm.physics.mjx import stepping
-from evojax_swarm.rollout import EpisodeTask, rollout
+from evojax_swarm.tasks.rollout import EpisodeTask, rollout
 from evojax_swarm.tasks.base import register_task
 
 Array = jax.Array
 
-__all__ = ["AntAggregation", "AntWorld", "torso_tracks", "quat_to_rpy", "FITNESS_VARIANTS"]
+__all__ = ["AntAggregation", "AntWorld", "torso_tracks", "quat_to_rpy", "ANT_FITNESS", "ANT_PROGRESS"]
 
-FITNESS_VARIANTS = ("paper", "cohesion", "formation", "wide")
-PROGRESS = ("displacement", "target")
 OBS_DIM = 28
 MATE_INPUTS = 3  # the mate sensor's sin, cos of the bearing and the range to the mates' centroid
 
@@ -242,6 +171,56 @@ def mean_pair_distance(xy: Array) -> Array:
     return jnp.mean(jnp.linalg.norm(xy[i] - xy[j], axis=1))
 
 
+# -- locomotion reward P: one ant's step, xy and new_xy f32[2] ---------------------------
+def displacement(xy: Array, new_xy: Array, target: Array, dt: float) -> Array:
+    """Eq. 2 in AntBullet's units: ||pos(t) - pos(t-1)|| / dt, whatever the direction."""
+    del target
+    return jnp.linalg.norm(new_xy - xy) / dt
+
+
+def toward_target(xy: Array, new_xy: Array, target: Array, dt: float) -> Array:
+    """AntBullet's progress: (|t - pos(t-1)| - |t - pos(t)|) / dt."""
+    return (jnp.linalg.norm(target - xy) - jnp.linalg.norm(target - new_xy)) / dt
+
+
+ANT_PROGRESS = {"displacement": displacement, "target": toward_target}
+
+
+# -- fitness functions: one step of one ant, r = its components (f32[] each) -------------
+def eq6(r: dict) -> Array:
+    """Eq. 6's summand (the paper): locomotion, eq. 5's 1 cm kernel, the two penalties."""
+    return r["P"] + r["D"] + r["S"] + r["J"]
+
+
+def wide(r: dict) -> Array:
+    """Eq. 6 with eq. 5's kernel widened to ``kernel_width``: staying together has a gradient."""
+    return r["P"] + r["D_wide"] + r["S"] + r["J"]
+
+
+def cohesion(r: dict) -> Array:
+    """Locomotion gated by the widened kernel: walking pays as much as the ant keeps its distance."""
+    return r["P"] * r["D_wide"] + r["S"] + r["J"]
+
+
+def cohesion_net(r: dict) -> Array:
+    """``cohesion`` with the joint-limit penalty gated too: D_wide (P + J) + S."""
+    return (r["P"] + r["J"]) * r["D_wide"] + r["S"]
+
+
+def formation(r: dict) -> Array:
+    """Locomotion gated by G, the change of the distance error since the start (1 at the reset)."""
+    return r["P"] * r["G"] + r["S"] + r["J"]
+
+
+def formation_net(r: dict) -> Array:
+    """``formation`` with the joint-limit penalty gated too: G (P + J) + S."""
+    return (r["P"] + r["J"]) * r["G"] + r["S"]
+
+
+ANT_FITNESS = {"eq6": eq6, "wide": wide, "cohesion": cohesion, "cohesion_net": cohesion_net,
+               "formation": formation, "formation_net": formation_net}
+
+
 @register_task("ant_aggregation")
 @dataclasses.dataclass(frozen=True)
 class AntAggregation(EpisodeTask):
@@ -260,11 +239,10 @@ class AntAggregation(EpisodeTask):
     target: tuple[float, float] = (1000.0, 0.0)  # m: walk target of every ant
     target_distance: float = 1.5  # m (eq. 5)
     kernel_rate: float = 100.0  # 1/m (eq. 5)
-    fitness_variant: str = "paper"
-    kernel_width: float = 0.5  # m: the "cohesion", "formation" and "wide" variants' kernel
-    gate_max: float = math.inf  # "formation": G capped here (1: scattering costs, tightening earns nothing)
-    gate_penalty: bool = False  # gated variants: J is gated with P, F = G (P + J) + S
-    progress: str = "displacement"
+    fitness: str = "eq6"  # a name in ANT_FITNESS
+    kernel_width: float = 0.5  # m: D_wide's and G's kernel (the "wide", "cohesion*" and "formation*" fitnesses)
+    gate_max: float = math.inf  # G capped here (1: scattering costs, tightening earns nothing)
+    progress: str = "displacement"  # how P is read: a name in ANT_PROGRESS
     mate_sensor: bool = False  # ours: + range and bearing of the mates' centroid (inputs 28-30)
     ant_contacts: bool = True
     max_ant_pairs: int = 8  # ant-ant geom pairs kept per geom-type group (MJX broad phase)
@@ -279,16 +257,14 @@ class AntAggregation(EpisodeTask):
     def __post_init__(self):
         if not 2 <= self.n_agents <= 5:
             raise ValueError(f"the cross holds 2 to 5 ants, got n_agents={self.n_agents}")
-        if self.fitness_variant not in FITNESS_VARIANTS:
-            raise ValueError(f"fitness_variant must be one of {FITNESS_VARIANTS}, got {self.fitness_variant!r}")
-        if self.progress not in PROGRESS:
-            raise ValueError(f"progress must be one of {PROGRESS}, got {self.progress!r}")
+        if self.fitness not in ANT_FITNESS:
+            raise ValueError(f"unknown fitness {self.fitness!r} (known: {', '.join(ANT_FITNESS)})")
+        if self.progress not in ANT_PROGRESS:
+            raise ValueError(f"unknown progress {self.progress!r} (known: {', '.join(ANT_PROGRESS)})")
         if self.n_substeps < 1:
             raise ValueError(f"n_substeps must be >= 1, got {self.n_substeps}")
         if self.control_dt <= 0 or self.kernel_width <= 0 or self.kernel_rate <= 0:
             raise ValueError("control_dt, kernel_width and kernel_rate must be > 0")
-        if self.gate_penalty and self.fitness_variant in ("paper", "wide"):
-            raise ValueError("gate_penalty gates J with P: it needs a gated fitness_variant (cohesion, formation)")
         if not self.gate_max >= 1.0:
             raise ValueError(f"gate_max must be >= 1 (G = 1 at the start), got {self.gate_max}")
         if len(self.target) != 2:
@@ -409,11 +385,9 @@ class AntAggregation(EpisodeTask):
         joint_positions: f32[n, 8] after the step, scaled onto [-1, 1]; deviation0: f32[n],
         eq. 5's exponent at the reset (gives the "formation" gate G; without it G = 1).
         """
-        if self.progress == "displacement":
-            p = jnp.linalg.norm(new_xy - xy, axis=1) / self.control_dt
-        else:
-            t = jnp.asarray(self.target, jnp.float32)
-            p = (jnp.linalg.norm(t - xy, axis=1) - jnp.linalg.norm(t - new_xy, axis=1)) / self.control_dt
+        progress = functools.partial(ANT_PROGRESS[self.progress], target=jnp.asarray(self.target, jnp.float32),
+                                     dt=self.control_dt)
+        p = jax.vmap(progress)(xy, new_xy)
         deviation = pair_deviation(new_xy, self.target_distance)
         return {
             "P": p,
@@ -426,13 +400,8 @@ class AntAggregation(EpisodeTask):
         }
 
     def step_fitness(self, r: dict) -> Array:
-        """F per ant for one step: eq. 6's summand, or a variant's."""
-        if self.fitness_variant == "paper":
-            return r["P"] + r["D"] + r["S"] + r["J"]
-        if self.fitness_variant == "wide":
-            return r["P"] + r["D_wide"] + r["S"] + r["J"]
-        gate = r["D_wide"] if self.fitness_variant == "cohesion" else r["G"]
-        return (r["P"] + r["J"]) * gate + r["S"] if self.gate_penalty else r["P"] * gate + r["S"] + r["J"]
+        """F per ant for one step (f32[n]): the ``fitness`` function of each ant's components."""
+        return jax.vmap(ANT_FITNESS[self.fitness])(r)
 
     def init_score(self, world: AntWorld):
         zero = jnp.zeros(self.n_agents, jnp.float32)
@@ -461,11 +430,10 @@ class AntAggregation(EpisodeTask):
         return components["F"], components
 
     # -- pictures -------------------------------------------------------------------
-    def render_best(self, out_dir, theta: Array, key: Array) -> list[Path]:
-        path = Path(out_dir) / "ant_tracks.png"
-        tracks, alive = torso_tracks(self, jnp.asarray(theta), key)
-        plot_tracks({"best": (tracks, alive)}, path)
-        return [path]
+    def record(self, key: Array, theta: Array) -> dict[str, np.ndarray]:
+        """One episode of ``theta`` (:func:`torso_tracks`): ``xy`` f32[T, n, 2], ``alive`` bool[T]."""
+        xy, alive = torso_tracks(self, jnp.asarray(theta), key)
+        return {"xy": xy, "alive": alive}
 
 
 @functools.lru_cache(maxsize=16)
@@ -498,29 +466,3 @@ def torso_tracks(task: AntAggregation, theta: Array, key: Array):
         fn = _TRACKS[task] = jax.jit(run)
     xy, alive = fn(key, jnp.asarray(theta, jnp.float32))
     return np.asarray(xy), np.asarray(alive)
-
-
-def plot_tracks(runs: dict, path) -> None:
-    """Top view of the ants' paths (seed 004, Fig. 5): one panel per entry of ``runs``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, len(runs), figsize=(4.6 * len(runs), 4.2), dpi=110, squeeze=False)
-    colors = plt.get_cmap("tab10").colors
-    for ax, (label, (xy, alive)) in zip(axes[0], runs.items()):
-        last = int(np.argmin(alive)) if not alive.all() else len(alive) - 1
-        for i in range(xy.shape[1]):
-            ax.plot(xy[: last + 1, i, 0], xy[: last + 1, i, 1], color=colors[i % 10], lw=1.2, label=f"ant {i}")
-            ax.plot(*xy[0, i], "o", color=colors[i % 10], ms=4)
-            ax.plot(*xy[last, i], "s", color=colors[i % 10], ms=4)
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)")
-        ax.set_title(f"{label}" + ("" if alive.all() else " (a fall ended it)"), fontsize=9)
-        ax.grid(alpha=0.3)
-    axes[0][0].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)

@@ -14,7 +14,13 @@ The trainer ``vmap``s ``evaluate`` over trials and teams; an evaluator is writte
 for one trial of one team.
 
 Robot tasks (reset/step/observe, DESIGN.md) are turned into evaluators by
-``evojax_swarm.rollout``; the optimizer benchmark functions implement it directly.
+:mod:`evojax_swarm.tasks.rollout`; the optimizer benchmark functions implement it directly.
+
+Pictures: a task only *records*. ``record(key, theta)`` runs its own episode(s) of
+one genome on the host and returns the trajectory arrays a picture needs (default:
+``None``, nothing to draw); :mod:`evojax_swarm.io.pictures` (above the tasks) draws
+them. By convention a recording holds the episode's ``fitness`` and each fitness
+component under the name ``finalize`` gives it, beside the task's own arrays.
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ from typing import Any, Callable, ClassVar
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from evojax_swarm import struct
 
@@ -45,6 +52,21 @@ class Evaluator:
     """Base class of evaluators: frozen, hashable structure; static under jit."""
 
     name: ClassVar[str] = "evaluator"
+    #: policy fields the task sets itself (its observation and action sizes)
+    policy_fixes: ClassVar[tuple[str, ...]] = ()
+    #: ``true_fitness(thetas) -> f32[n]``: the noise-free fitness, for noisy benchmark functions
+    true_fitness: ClassVar[Callable[[Array], Array] | None] = None
+
+    @property
+    def episode_steps(self) -> int | None:
+        """Control steps of every episode, for tasks whose episodes never end early (else None)."""
+        return None
+
+    @property
+    def component_names(self) -> tuple[str, ...]:
+        """The names of the fitness components ``evaluate`` returns."""
+        thetas = jax.ShapeDtypeStruct((self.team_size, self.dim), jnp.float32)
+        return tuple(jax.eval_shape(self.evaluate, jax.random.key(0), thetas).components)
 
     @property
     def dim(self) -> int:  # pragma: no cover - abstract
@@ -56,6 +78,16 @@ class Evaluator:
 
     def evaluate(self, key: Array, thetas: Array) -> Evaluation:  # pragma: no cover - abstract
         raise NotImplementedError("abstract")
+
+    def record(self, key: Array, theta: Array) -> dict[str, np.ndarray] | None:
+        """Trajectories of ``theta`` (f32[dim], cloned on every robot) at work, for pictures.
+
+        Runs the task's own episode(s) outside any trace and returns host arrays
+        (what each task records is in its ``record``), or ``None`` when there is
+        nothing to draw (the default: the benchmark functions).
+        """
+        del key, theta
+        return None
 
 
 TASKS: dict[str, Callable[..., Evaluator]] = {}

@@ -35,13 +35,14 @@ import math
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from mujoco import mjx
 
 from evojax_swarm import struct
 from evojax_swarm.physics.mjx import formations as formations_lib
 from evojax_swarm.physics.mjx import sensors, stepping
 from evojax_swarm.physics.mjx.sbot import SBotGeometry
-from evojax_swarm.rollout import EpisodeTask
+from evojax_swarm.tasks.rollout import EpisodeTask, rollout
 from evojax_swarm.tasks.base import register_task
 
 Array = jax.Array
@@ -224,18 +225,53 @@ class CoordinatedMotion(EpisodeTask):
 
 
     # -- pictures -------------------------------------------------------------------
-    def render_best(self, out_dir, theta: Array, key: Array, n_trials: int = 3) -> list:
-        """Top-view trajectories of ``n_trials`` trials (Fig. 9) and a 3D HTML replay of the first."""
-        from pathlib import Path
+    def record(self, key: Array, theta: Array, n_trials: int = 3) -> dict[str, np.ndarray]:
+        """:meth:`record_trial` of ``n_trials`` trials, stacked on a leading trial axis.
 
-        from evojax_swarm.io import replay
+        Trial ``i`` runs with the key ``jax.random.split(key, n_trials)[i]``.
+        """
+        trials = [self.record_trial(k, theta) for k in jax.random.split(key, n_trials)]
+        return {name: np.stack([t[name] for t in trials]) for name in trials[0]}
 
-        out = Path(out_dir)
-        recordings = [replay.record_trial(self, None, theta, k) for k in jax.random.split(key, n_trials)]
-        titles = [f"trial {i + 1}" for i in range(n_trials)]
-        png = replay.plot_trajectories(recordings, out / "trajectories.png", titles=titles)
-        html = replay.recording_html(recordings[0], out / "replay.html", title=f"{type(self).__name__}: best controller")
-        return [png, html]
+    def record_trial(self, key: Array, theta: Array, every: int = 1) -> dict[str, np.ndarray]:
+        """One jitted trial of ``theta``, every ``every``-th control step kept.
+
+        ``theta``: f32[dim] (one genome on every s-bot) or f32[team_size, dim];
+        ``key``: the trial key as the trainer passes it to :meth:`evaluate`, whose
+        fitness this is; ``every`` must divide ``n_steps``. With ``F = n_steps /
+        every + 1`` frames (frame 0 is the world after ``reset``): ``time`` f64[F]
+        (s), ``qpos`` f32[F, nq], ``mocap_pos`` f32[F, nmocap, 3], ``fitness`` f32[]
+        and every fitness component f32[].
+        """
+        if every < 1:
+            raise ValueError(f"every must be >= 1, got {every}")
+        thetas = jnp.asarray(theta, jnp.float32)
+        thetas = thetas[None] if thetas.ndim == 1 else thetas
+        fitness, components, qpos, mocap = jax.device_get(_recording_episode(self, every)(key, thetas))
+        return {
+            "time": np.arange(qpos.shape[0]) * every * self.control_dt,
+            "qpos": np.asarray(qpos),
+            "mocap_pos": np.asarray(mocap),
+            "fitness": np.asarray(fitness).reshape(-1)[0],
+            **{name: np.asarray(v).reshape(-1)[0] for name, v in components.items()},
+        }
+
+
+@functools.lru_cache(maxsize=8)
+def _recording_episode(task: EpisodeTask, every: int):
+    """The compiled recording episode of an MJX task (its world has ``.data``), one per
+    (task, every): the trials of :meth:`CoordinatedMotion.record` reuse it."""
+
+    @jax.jit
+    def episode(key, thetas):
+        keep = lambda world: (world.data.qpos, world.data.mocap_pos)  # noqa: E731
+        fitness, components, (qpos, mocap) = rollout(task, key, thetas, record_every=every, record=keep)
+        first = keep(task.reset(jax.random.split(key)[0]))  # rollout's first world
+        qpos = jnp.concatenate([first[0][None], qpos])
+        mocap = jnp.concatenate([first[1][None], mocap])
+        return fitness, components, qpos, mocap
+
+    return episode
 
 
 @functools.lru_cache(maxsize=32)

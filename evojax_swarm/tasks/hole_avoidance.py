@@ -430,28 +430,3 @@ class HoleAvoidance(CoordinatedMotion):
             "f_e2": f_e2[None],
         }
         return fitness[None], components
-
-
-    # -- pictures -------------------------------------------------------------------
-    def render_best(self, out_dir, theta: Array, key: Array, n_trials: int = 3) -> list:
-        """Top views of ``n_trials`` epochs, sub-epochs apart (e1 on flat ground, e2 among
-        the holes), and a 3D HTML replay of the first epoch's e2."""
-        from pathlib import Path
-
-        from evojax_swarm.io import replay
-
-        out = Path(out_dir)
-        e1 = self.e1_steps  # frame e1 is the fresh e2 pose (the world is re-initialised)
-        panels, titles, first_e2 = [], [], None
-        for i, k in enumerate(jax.random.split(key, n_trials)):
-            rec = replay.record_trial(self, None, theta, k)
-            comp = rec.components
-            panels += [rec.frames(0, e1, holes=()), rec.frames(e1, holes=self.holes)]
-            first_e2 = panels[-1] if first_e2 is None else first_e2
-            titles += [
-                f"epoch {i + 1}, e1: F_e1 {comp['f_e1']:.2f}",
-                f"epoch {i + 1}, e2: {'survived' if comp['survival'] else 'fell'}, zones {comp['zones']:.0f}",
-            ]
-        png = replay.plot_trajectories(panels, out / "trajectories.png", titles=titles, ncols=2)
-        html = replay.recording_html(first_e2, out / "replay.html", title=f"{type(self).__name__}: best controller, e2")
-        return [png, html]

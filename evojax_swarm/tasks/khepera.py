@@ -37,8 +37,8 @@ Team mapping (Pugh et al.'s scenarios):
 - group size / distributed PSO: ``n_agents = N, heterogeneous = true``; with
   ``neighbourhood = "closest"`` or ``"radius"`` the task returns
   ``aux["neighbours"]: bool[N, N]`` from the robots' positions at the end of the
-  evaluation (``k_closest_neighbours`` / ``radius_neighbours`` of :mod:`.pso`),
-  which the trainer feeds to a PSO with ``topology = "given"``.
+  evaluation (:func:`k_closest_neighbours` / :func:`radius_neighbours`), which the
+  trainer feeds to a PSO with ``topology = "given"`` (:mod:`~evojax_swarm.strategies.pso`).
 
 Fixed robots come last in the robot order; fitness is reported for the learning
 robots only (homogeneous teams: their mean).
@@ -55,17 +55,26 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from evojax_swarm import struct
 from evojax_swarm.physics.active2d import diffdrive, raycast
 from evojax_swarm.physics.active2d.walls import Shapes, box, box_arena, circle, signed_distance, union
-from evojax_swarm.rollout import EpisodeTask, rollout
-from evojax_swarm.strategies.pso import k_closest_neighbours, radius_neighbours
+from evojax_swarm.tasks.rollout import EpisodeTask, rollout
 from evojax_swarm.tasks.base import Evaluation, register_task
 
 Array = jax.Array
 
-__all__ = ["KheperaObstacleAvoidance", "KheperaWorld", "open_arena", "maze_arena", "ARENAS", "N_IR"]
+__all__ = [
+    "KheperaObstacleAvoidance",
+    "KheperaWorld",
+    "open_arena",
+    "maze_arena",
+    "ARENAS",
+    "N_IR",
+    "k_closest_neighbours",
+    "radius_neighbours",
+]
 
 N_IR = len(raycast.KHEPERA_IR_ANGLES)
 NEIGHBOURHOODS = ("none", "closest", "radius")
@@ -92,6 +101,41 @@ def maze_arena(size: float) -> Shapes:
 
 
 ARENAS = {"open": open_arena, "maze": maze_arena}
+
+
+# -- communication neighbourhoods (Pugh et al.'s distributed PSO) ------------------
+def _squared_distances(positions: Array) -> Array:
+    delta = positions[:, None, :] - positions[None, :, :]
+    return jnp.sum(delta * delta, axis=-1)
+
+
+def k_closest_neighbours(positions: Array, k: int) -> Array:
+    """Self plus the ``k`` nearest other robots (capacity-limited communication).
+
+    positions: f32[n, 2] (any trailing dimension works). Returns bool[n, n].
+    Ties in distance go to the lower index (``lax.top_k`` is stable). ``k`` is
+    static and must satisfy ``0 <= k < n``.
+    """
+    n = positions.shape[0]
+    if not 0 <= k < n:
+        raise ValueError(f"k must be in [0, {n}), got {k}")
+    d2 = _squared_distances(positions)
+    # Self is listed separately, so it must not take one of the k places.
+    d2 = jnp.where(jnp.eye(n, dtype=bool), jnp.inf, d2)
+    _, nearest = jax.lax.top_k(-d2, k)  # int[n, k]
+    chosen = jnp.zeros((n, n), bool).at[jnp.arange(n)[:, None], nearest].set(True)
+    return chosen | jnp.eye(n, dtype=bool)
+
+
+def radius_neighbours(positions: Array, radius: float | Array) -> Array:
+    """Self plus every robot within ``radius`` (range-limited communication).
+
+    positions: f32[n, 2]; radius in the same unit (Pugh et al.: 0.4 m).
+    Distance exactly ``radius`` counts as in range. Returns bool[n, n].
+    """
+    n = positions.shape[0]
+    within = _squared_distances(positions) <= jnp.square(radius)
+    return within | jnp.eye(n, dtype=bool)
 
 
 @struct.dataclass
@@ -289,8 +333,36 @@ class KheperaObstacleAvoidance(EpisodeTask):
             nb = radius_neighbours(position, self.comm_radius)
         return Evaluation(fitness=fitness, components=components, aux={"neighbours": nb})
 
-    def render_best(self, out_dir, theta, key):
-        """Top view of one episode of the best controller (on every learning robot)."""
-        from evojax_swarm.tasks.khepera_aggregation import render_trajectories  # imports this module
+    # -- pictures ----------------------------------------------------------------
+    def record(self, key: Array, theta: Array) -> dict[str, np.ndarray]:
+        """One episode of ``theta`` on every learning robot, every control step.
 
-        return render_trajectories(self, out_dir, theta, key, f"{self.name}_best.png")
+        A heterogeneous team runs it as a homogeneous one. Returns ``position``
+        f32[n_steps + 1, n_agents, 2] and ``heading`` f32[n_steps + 1, n_agents]
+        (frame 0 is the world after ``reset``), ``fitness`` f32[] and every fitness
+        component f32[]; fixed robots (if any) are the last ``n_fixed``.
+        """
+        solo = dataclasses.replace(self, heterogeneous=False) if self.heterogeneous else self
+        fitness, components, position, heading = jax.device_get(
+            _recording_episode(solo)(key, jnp.asarray(theta, jnp.float32)[None])
+        )
+        return {
+            "position": np.asarray(position),
+            "heading": np.asarray(heading),
+            "fitness": np.asarray(fitness)[0],
+            **{name: np.asarray(v)[0] for name, v in components.items()},
+        }
+
+
+def _recording_episode(task: KheperaObstacleAvoidance):
+    """The jitted episode behind :meth:`KheperaObstacleAvoidance.record`, every step kept."""
+
+    @jax.jit
+    def episode(key, thetas):
+        fitness, components, frames = rollout(task, key, thetas, record_every=1, record=lambda w: w.pose)
+        first = task.reset(jax.random.split(key)[0]).pose  # rollout's first world
+        position = jnp.concatenate([first.position[None], frames.position])
+        heading = jnp.concatenate([first.theta[None], frames.theta])
+        return fitness, components, position, heading
+
+    return episode

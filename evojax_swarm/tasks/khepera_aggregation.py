@@ -54,21 +54,16 @@ Team mapping (the lecture's "MA algorithms for MR systems" slides):
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
-from evojax_swarm.physics.active2d import diffdrive
-from evojax_swarm.rollout import rollout
 from evojax_swarm.tasks.base import register_task
 from evojax_swarm.tasks.khepera import N_IR, KheperaObstacleAvoidance, KheperaWorld
 
 Array = jax.Array
 
-__all__ = ["KheperaAggregation", "in_range", "centre_of_mass", "individual_fitness", "group_fitness",
-           "render_trajectories"]
+__all__ = ["KheperaAggregation", "in_range", "centre_of_mass", "individual_fitness", "group_fitness"]
 
 FITNESSES = ("individual", "group")
 
@@ -172,54 +167,3 @@ class KheperaAggregation(KheperaObstacleAvoidance):
         overflow = jnp.broadcast_to(world.pose.overflow.astype(jnp.float32), per_robot["individual"].shape)
         fitness = jnp.where(world.pose.overflow, jnp.nan, per_robot[self.fitness])
         return fitness, {**per_robot, "overflow": overflow}
-
-    # -- pictures ----------------------------------------------------------------
-    def render_best(self, out_dir, theta: Array, key: Array) -> list[Path]:
-        """Top view of one episode with the best controller on every robot."""
-        return render_trajectories(self, out_dir, theta, key, f"{self.name}_best.png")
-
-
-def render_trajectories(task: KheperaObstacleAvoidance, out_dir, theta: Array, key: Array, filename: str) -> list[Path]:
-    """Top-view PNG of one episode of ``theta`` cloned on every learning robot.
-
-    Works for any task of the Khepera family (walls from ``task.walls``, poses from
-    ``KheperaWorld``): trajectories as lines from a dot at the start to the robot's
-    disc and heading at the end; fixed robots (if any) in grey. Returns [path].
-    """
-    from matplotlib import collections, patches
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    from evojax_swarm.physics.active2d import render
-
-    solo = dataclasses.replace(task, heterogeneous=False) if task.heterogeneous else task
-    run = jax.jit(lambda k, t: rollout(solo, k, t, record_every=1))
-    fitness, components, frames = run(key, jnp.asarray(theta)[None])
-    first = solo.reset(jax.random.split(key)[0])  # rollout's first world
-    pos = np.concatenate([np.asarray(first.pose.position)[None], np.asarray(frames.pose.position)])
-    heading = np.asarray(frames.pose.theta[-1])
-    n = pos.shape[1]
-
-    fig = Figure(figsize=(6.4, 6))
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
-    render._draw_shapes(ax, solo.walls, hole=False)
-    colours = [f"C{i % 10}" if i < solo.n_learners else render.NEUTRAL for i in range(n)]
-    ax.add_collection(collections.LineCollection(np.transpose(pos, (1, 0, 2)), colors=colours, lw=0.8, alpha=0.8))
-    ax.scatter(pos[0, :, 0], pos[0, :, 1], s=8, c=colours, zorder=2)
-    r = diffdrive.KHEPERA_RADIUS
-    for i in range(n):
-        ax.add_patch(patches.Circle(pos[-1, i], r, fc=colours[i], ec="black", lw=0.4, zorder=3))
-        tip = pos[-1, i] + r * np.array([np.cos(heading[i]), np.sin(heading[i])])
-        ax.plot(*np.stack([pos[-1, i], tip]).T, color="black", lw=0.6, zorder=4)
-    h = solo.arena_size / 2 + 0.02
-    ax.set_xlim(-h, h)
-    ax.set_ylim(-h, h)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    fit = float(np.asarray(fitness)[0])
-    ax.set_title(f"{solo.name}: N = {n}, {solo.n_steps * solo.control_dt:.0f} s, fitness {fit:.3f}", fontsize=9)
-    path = Path(out_dir) / filename
-    fig.savefig(path, dpi=120, bbox_inches="tight")
-    return [path]

@@ -47,7 +47,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -56,7 +55,7 @@ import numpy as np
 from evojax_swarm import struct
 from evojax_swarm.physics import active2d as a
 from evojax_swarm.physics.active2d import constants as C
-from evojax_swarm.rollout import EpisodeTask, rollout
+from evojax_swarm.tasks.rollout import EpisodeTask, rollout
 from evojax_swarm.tasks.base import register_task
 
 Array = jax.Array
@@ -388,14 +387,15 @@ class Phototaxis(EpisodeTask):
         return fitness[None], components
 
     # -- pictures ---------------------------------------------------------------------
-    def render_best(self, out_dir, theta: Array, key: Array) -> list[Path]:
-        """One episode of the best controller: the swarm's last frame over its recent
-        trajectories, and F(t). Writes ``phototaxis_best.png``."""
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
+    def record(self, key: Array, theta: Array) -> dict[str, np.ndarray]:
+        """One episode of ``theta``, about 200 frames evenly spaced (``every`` steps apart).
 
-        from evojax_swarm.physics.active2d import render
-
+        Returns, per frame ``F = n_steps / every``: ``time`` f32[F] (s, the end of each
+        recorded step), ``position`` f32[F, n, 2], ``theta`` f32[F, n] (headings),
+        ``fallen`` bool[F, n], ``frame_lit_fraction`` f32[F] (eq. 5 in each frame); and
+        ``fitness`` f32[] with every fitness component f32[] (``lit_fraction`` is F's
+        time average).
+        """
         every = max(1, self.n_steps // 200)
         while self.n_steps % every:
             every -= 1
@@ -404,28 +404,15 @@ class Phototaxis(EpisodeTask):
         frames = jax.device_get(frames)
         _, params = self.system()
         lit = np.asarray(jax.vmap(lambda p: a.lit_fraction(params.light, p))(frames.position))
-        times = (np.arange(len(lit)) + 1) * every * self.control_dt
-        final = jax.tree.map(lambda x: x[-1], frames)
-        tail = max(1, int(round(60.0 / (every * self.control_dt))))  # the last minute of paths
-
-        fig = Figure(figsize=(11, 5))
-        FigureCanvasAgg(fig)
-        ax = fig.add_subplot(1, 2, 1)
-        render.draw(ax, final, params, trajectory=np.asarray(frames.position[-tail:]))
-        w = np.asarray(theta).ravel()
-        ax.set_title(f"{self.design}s, N = {self.n_agents}, t = {times[-1]:.0f} s (w, b = {w[0]:.2f}, {w[1]:.2f})")
-        ax2 = fig.add_subplot(1, 2, 2)
-        ax2.plot(times / 60, lit, color=render.FRONTER if self.design == "fronter" else render.ALIGNER)
-        ax2.axhline(float(components["lit_fraction"][0]), color="k", ls="--", lw=1, label="time average (fitness)")
-        ax2.set_xlabel("t (min)")
-        ax2.set_ylabel("fraction in the light F (eq. 5)")
-        ax2.set_ylim(0, 1)
-        ax2.grid(alpha=0.3)
-        ax2.legend()
-        fig.tight_layout()
-        path = Path(out_dir) / "phototaxis_best.png"
-        fig.savefig(path, dpi=110)
-        return [path]
+        return {
+            "time": (np.arange(len(lit)) + 1) * every * self.control_dt,
+            "position": np.asarray(frames.position),
+            "theta": np.asarray(frames.theta),
+            "fallen": np.asarray(frames.fallen),
+            "frame_lit_fraction": lit,
+            "fitness": np.asarray(fitness)[0],
+            **{name: np.asarray(v)[0] for name, v in components.items()},
+        }
 
 
 @functools.lru_cache(maxsize=32)

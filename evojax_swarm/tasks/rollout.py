@@ -70,6 +70,10 @@ class EpisodeTask(Evaluator):
                 f"policy maps {policy.n_inputs} -> {policy.n_outputs}, the task needs {self.obs_dim} -> {self.act_dim}"
             )
 
+    @property
+    def episode_steps(self) -> int | None:
+        return self.n_steps  # an episode that ends early reports a "steps" component instead
+
     # -- what a task defines ----------------------------------------------------
     @property
     def obs_dim(self) -> int:  # pragma: no cover - abstract

@@ -1,0 +1,20 @@
+"""Studies: one module per paper experiment, registered by name in ``STUDIES``.
+
+A study declares, as data, the claims of its paper it tests (the paper's value and
+spread, where it stands), the scenarios it runs, its replications, its
+post-evaluation and the tables and figures it writes (:class:`~evojax_swarm.studies.base.Study`);
+``evojax-swarm reproduce NAME`` runs it through the one run loop and writes
+``fidelity.jsonl`` / ``fidelity.md`` (:mod:`evojax_swarm.studies.runner`).
+"""
+
+import importlib
+
+from evojax_swarm.studies.base import STUDIES, Claim, Profile, Sample, Study, StudyContext, register_study
+
+#: the study modules; each registers its studies on import
+MODULES = ()
+
+for _module in MODULES:
+    importlib.import_module(f"evojax_swarm.studies.{_module}")
+
+__all__ = ["STUDIES", "Claim", "Profile", "Sample", "Study", "StudyContext", "register_study", "MODULES"]
