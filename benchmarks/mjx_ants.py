@@ -12,17 +12,18 @@ times the previous default):
 - ``engine = "c_mj_step"``: ``mujoco.mj_step`` on one thread, same model and options;
 - ``engine = "c_rollout"``: ``mujoco.rollout`` over all cores at each batch size.
 
-``reproduce`` runs OpenAI-ES on each ``--variants`` fitness (``SCENARIOS``: ``paper``,
-eq. 6, ``scenarios/ant_aggregation.toml``; ours: ``cohesion``, ``formation`` and
-``formation_cap``, ``formation_net``,
-``ant_aggregation_{variant,formation,formation_cap,formation_net}.toml``, and ``staged``:
-eq. 6 for ``--stage-generations`` generations, then ``formation_cap`` from the same ES
-state; ``rendezvous``, a shared waypoint 10 m ahead with eq. 5's kernel widened,
-``ant_aggregation_rendezvous.toml``, its control ``rendezvous_eq6`` under eq. 6, and
-``staged_rendezvous``: ``formation_net`` first, then ``rendezvous``; ``mates``, each
-ant also sensing the range and bearing of its mates' centroid, under eq. 6 with the
-widened kernel, ``ant_aggregation_mates.toml``, and its blind control ``wide``; all
-eleven by default) for ``--generations`` generations and ``--replications`` vmapped
+``reproduce`` runs OpenAI-ES on each ``--variants`` scenario (``SCENARIOS``, each a
+``scenarios/ant_aggregation*.toml``; the task's ``fitness`` key names the fitness function,
+:data:`evojax_swarm.tasks.ant_aggregation.ANT_FITNESS`): ``paper``, eq. 6
+(``fitness = "eq6"``); ours: ``cohesion`` (``_variant.toml``), ``formation``,
+``formation_cap`` (its gate capped at 1) and ``formation_net`` (J gated too), and
+``staged``: eq. 6 for ``--stage-generations`` generations, then ``formation_cap`` from the
+same ES state (``_staged.toml``); ``rendezvous``, a shared waypoint 10 m ahead with
+eq. 5's kernel widened (``fitness = "wide"``), its control ``rendezvous_eq6`` under eq. 6,
+and ``staged_rendezvous``: ``formation_net`` first, then ``rendezvous``
+(``_staged_rendezvous.toml``); ``mates``, each ant also sensing the range and bearing of
+its mates' centroid, under eq. 6 with the widened kernel, and its blind control ``wide``;
+all eleven by default) for ``--generations`` generations and ``--replications`` vmapped
 replications, post-evaluates every replication's best genome over 3 episodes
 (``--post-genome center``: its ES centre), and writes into ``--out``:
 ``generations_<variant>.jsonl`` (one line per generation and replication, every
@@ -78,12 +79,11 @@ SCENARIOS = {"paper": "ant_aggregation", "cohesion": "ant_aggregation_variant",
              "formation_net": "ant_aggregation_formation_net", "staged": "ant_aggregation_formation_cap",
              "rendezvous": "ant_aggregation_rendezvous", "rendezvous_eq6": "ant_aggregation_rendezvous_eq6",
              "staged_rendezvous": "ant_aggregation_rendezvous", "mates": "ant_aggregation_mates",
-             "wide": "ant_aggregation_mates"}
-# Variants that are another's scenario with overrides (before --set): "wide" is "mates" blind.
-OVERRIDES = {"wide": ["task.mate_sensor=false"]}
+             "wide": "ant_aggregation_wide"}
 # Staged weighting: a variant named here evolves under the first stage's fitness (with that
 # variant's keys, so its first --stage-generations generations are exactly that run's) and
 # then under its own scenario's, from the same ES state with the best-so-far forgotten.
+# scenarios/ant_aggregation_staged{,_rendezvous}.toml say the same as [[stages]] for the run loop.
 STAGES = {"staged": "paper", "staged_rendezvous": "formation_net"}
 COMPONENTS = ("F", "P", "D", "D_wide", "G", "S", "J")
 GROUP = ("travel", "spread")  # logged, not scored: the swarm centre's travel, the end's mean pair distance
@@ -214,7 +214,7 @@ def reproduce_variant(variant: str, args, budget_s: float, out_dir: Path) -> dic
     chunk = max(1, min(args.chunk, args.generations))
 
     def build(v):
-        overrides = [*OVERRIDES.get(v, []), *args.set, f"chunk={chunk}"]
+        overrides = [*args.set, f"chunk={chunk}"]
         return experiment.build(experiment.apply_overrides(experiment.load_scenario(SCENARIOS[v]), overrides))
 
     exp = build(variant)

@@ -13,6 +13,7 @@ one line on stderr with exit code 2.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -235,6 +236,12 @@ def _cmd_reproduce(args) -> int:
     if args.replications is not None and args.replications < 1:
         raise _Exit(f"--replications must be >= 1, got {args.replications}")
     study = STUDIES[args.name]
+    args.profile_given = args.profile is not None
+    record = Path(args.resume) / "study.json" if args.resume else None
+    if args.profile is None and record is not None and record.is_file():
+        args.profile = json.loads(record.read_text()).get("profile")  # a resumed study keeps its profile
+    if args.profile is None:
+        args.profile = "default"
     from evojax_swarm.io import xla_cache
 
     xla_cache.enable()
@@ -258,7 +265,8 @@ def _cmd_reproduce(args) -> int:
     if args.measure_only:
         if not out.is_dir():
             raise _Exit(f"--measure-only: {out} is not a study run directory")
-        rows = runner.measure(study, out, profile=args.profile)
+        rows = runner.measure(study, out, profile=args.profile if args.profile_given else None,
+                              device=args.device, command=args.command)
     else:
         rows = runner.reproduce(study, ctx)
     from evojax_swarm.studies.base import ours_text
@@ -292,11 +300,13 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--list", action="store_true", help="every study: seed, claims, profiles and their measured cost")
     rp.add_argument("--table", action="store_true", help="write FIDELITY.md from the fidelity.jsonl under --results")
     rp.add_argument("--results", help="where committed runs are (default benchmarks/results)")
-    rp.add_argument("--profile", default="default", help="quick (CI-sized), default (a CPU), paper (the paper's budget)")
+    rp.add_argument("--profile", default=None, help="quick (CI-sized), default (a CPU; the default), paper (the paper's budget)")
     rp.add_argument("--out", help="study run directory (default runs/reproduce-<name>-<profile>-<time>)")
     rp.add_argument("--resume", metavar="DIR", help="go on with a study run directory (finished runs are kept)")
     rp.add_argument("--replications", type=int, help="replications of every evolution (default: the profile's)")
     rp.add_argument("--measure-only", action="store_true", help="measure the claims from --out's files, run nothing")
+    rp.add_argument("--device", help="--measure-only of a run made elsewhere: the device it ran on")
+    rp.add_argument("--command", help="--measure-only of a run made elsewhere: the command that made it")
     rp.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key of every scenario the study runs")
     rp.add_argument("--quiet", action="store_true", help="no progress lines")
     rp.set_defaults(func=_cmd_reproduce)

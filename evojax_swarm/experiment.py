@@ -498,14 +498,14 @@ def run(
         done = 0
 
     t_start = time.perf_counter()
-    stopped = None
+    start, stopped = done, None
     with open(out_dir / "timing.jsonl", "a") as timing:
         while done < cfg["generations"] and not post_only:
-            if cfg["budget_s"] and time.perf_counter() - t_start >= cfg["budget_s"]:
-                stopped = f"wall-clock budget of {cfg['budget_s']:g} s"
-                break
             if cfg["budget_eval_steps"] and eval_steps.min() >= cfg["budget_eval_steps"]:
                 stopped = f"evaluation-step budget of {cfg['budget_eval_steps']:g}"
+                break
+            if cfg["budget_s"] and time.perf_counter() - t_start >= cfg["budget_s"] and done > start:
+                stopped = f"wall-clock budget of {cfg['budget_s']:g} s"  # after a chunk of this call at least
                 break
             stage, stage_end = exp.stage_at(done)
             if exp.stages and done > 0 and stage is not exp.stage_at(done - 1)[0]:

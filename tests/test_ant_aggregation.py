@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from evojax_swarm.experiment import apply_overrides, build, load_scenario
+from evojax_swarm.experiment import ConfigError, apply_overrides, build, load_scenario
 from evojax_swarm.physics.mjx import ants
 from evojax_swarm.tasks import TASKS, make_task
 from evojax_swarm.tasks.rollout import rollout
-from evojax_swarm.tasks.ant_aggregation import AntAggregation, AntWorld, pair_deviation
+from evojax_swarm.tasks.ant_aggregation import ANT_FITNESS, ANT_PROGRESS, AntAggregation, AntWorld, pair_deviation
 
 # Short episodes, one physics step per control step: every MJX compile here is small.
 FAST = dict(n_steps=4, n_substeps=1, control_dt=0.0165 / 4)
@@ -34,8 +34,16 @@ def test_registered_with_the_paper_structure():
     assert m.npair == 10 * 25  # torso + 4 shins against torso + 4 shins of every other ant
     # the cross: centre + 4 at 2 m
     np.testing.assert_allclose(sw.start_xy, [[0, 0], [2, 0], [0, 2], [-2, 0], [0, -2]])
-    with pytest.raises(ValueError, match="fitness_variant"):
-        AntAggregation(fitness_variant="nope")
+    # an unknown name: one line that lists the known ones (the scenario loader shows it as is)
+    with pytest.raises(ValueError, match=r"^unknown fitness 'nope' \(known: eq6, wide, cohesion, cohesion_net, "
+                                         r"formation, formation_net\)$"):
+        AntAggregation(fitness="nope")
+    with pytest.raises(ValueError, match=r"^unknown progress 'nope' \(known: displacement, target\)$"):
+        AntAggregation(progress="nope")
+    with pytest.raises(ConfigError, match=r"^\[task\] unknown fitness 'paper' \(known: eq6, .*\)$"):
+        build(apply_overrides(load_scenario("ant_aggregation"), ["task.fitness=paper"]))
+    with pytest.raises(ConfigError, match="unknown key 'task.fitness_variant'"):  # the old flag is gone
+        build(apply_overrides(load_scenario("ant_aggregation"), ["task.fitness_variant=paper"]))
     with pytest.raises(ValueError, match="gate_max"):
         AntAggregation(gate_max=0.5)
     with pytest.raises(ValueError, match="interlock"):
@@ -141,7 +149,7 @@ def test_fitness_components_on_a_scripted_step():
     np.testing.assert_allclose(r["D_wide"], np.exp(-np.array(dev) / 0.5), rtol=1e-5)
     f_paper = task.step_fitness({k: jnp.asarray(v) for k, v in r.items()})
     np.testing.assert_allclose(f_paper, r["P"] + r["D"] + r["S"] + r["J"], rtol=1e-6)
-    cohesion = AntAggregation(n_agents=3, fitness_variant="cohesion", **FAST)
+    cohesion = AntAggregation(n_agents=3, fitness="cohesion", **FAST)
     f_var = cohesion.step_fitness({k: jnp.asarray(v) for k, v in r.items()})
     np.testing.assert_allclose(f_var, r["P"] * r["D_wide"] + r["S"] + r["J"], rtol=1e-6)
     # the formation gate: G = exp(-(dev(t) - dev(0)) / w), 1 without a reference, > 1 when the error shrank
@@ -149,13 +157,13 @@ def test_fitness_components_on_a_scripted_step():
     dev0 = jnp.asarray(dev) + jnp.array([0.1, 0.0, -0.2])
     g = np.asarray(task.step_rewards(xy, new_xy, motors, joints, dev0)["G"])
     np.testing.assert_allclose(g, np.exp(np.array([0.1, 0.0, -0.2]) / 0.5), rtol=1e-4)
-    capped = AntAggregation(n_agents=3, fitness_variant="formation", gate_max=1.0, **FAST)
+    capped = AntAggregation(n_agents=3, fitness="formation", gate_max=1.0, **FAST)
     g_capped = np.asarray(capped.step_rewards(xy, new_xy, motors, joints, dev0)["G"])
     np.testing.assert_allclose(g_capped, np.minimum(g, 1.0), rtol=1e-6)
-    formation = AntAggregation(n_agents=3, fitness_variant="formation", **FAST)
+    formation = AntAggregation(n_agents=3, fitness="formation", **FAST)
     r_g = {**{k: jnp.asarray(v) for k, v in r.items()}, "G": jnp.asarray(g)}
     np.testing.assert_allclose(formation.step_fitness(r_g), r["P"] * g + r["S"] + r["J"], rtol=1e-5)
-    net = AntAggregation(n_agents=3, fitness_variant="formation", gate_max=1.0, gate_penalty=True, **FAST)
+    net = AntAggregation(n_agents=3, fitness="formation_net", gate_max=1.0, **FAST)
     g_net = np.array([0.5, 0.8, 1.0])  # ants 0 and 1 (the ones with joints at a limit) scattered
     r_c = {**r_g, "G": jnp.asarray(g_net)}
     np.testing.assert_allclose(net.step_fitness(r_c), (r["P"] + r["J"]) * g_net + r["S"], rtol=1e-5)
@@ -165,12 +173,14 @@ def test_fitness_components_on_a_scripted_step():
     p_t = np.asarray(toward.step_rewards(xy, new_xy, motors, joints)["P"])
     np.testing.assert_allclose(p_t, [(10.0 - math.hypot(9.97, -0.04)) / dt, 0, 0], rtol=1e-4)
     assert p_t[0] < 0.65 * r["P"][0]  # the 4 cm sideways earn nothing
-    wide = AntAggregation(n_agents=3, fitness_variant="wide", **FAST)  # eq. 6 with eq. 5's kernel widened
+    wide = AntAggregation(n_agents=3, fitness="wide", **FAST)  # eq. 6 with eq. 5's kernel widened
     np.testing.assert_allclose(wide.step_fitness(r_c), r["P"] + r["D_wide"] + r["S"] + r["J"], rtol=1e-6)
     assert not np.allclose(wide.step_fitness(r_c), f_paper)
-    for v in ("paper", "wide"):
-        with pytest.raises(ValueError, match="gate_penalty"):
-            AntAggregation(fitness_variant=v, gate_penalty=True)
+    # J gated with P needs a gate: only the gated fitnesses have a "_net" form, and it differs from theirs
+    cohesion_net = AntAggregation(n_agents=3, fitness="cohesion_net", **FAST)
+    np.testing.assert_allclose(cohesion_net.step_fitness(r_c), (r["P"] + r["J"]) * r["D_wide"] + r["S"], rtol=1e-5)
+    assert not np.allclose(cohesion_net.step_fitness(r_c), cohesion.step_fitness(r_c))
+    assert {n[:-4] for n in ANT_FITNESS if n.endswith("_net")} == {"cohesion", "formation"}
     # eq. 5 on the 2 m start cross is numerically zero; the centre of a 1.5 m cross gets 1
     cross = jnp.asarray(ants.cross_formation(2.0))
     big = AntAggregation(**FAST)
@@ -179,18 +189,100 @@ def test_fitness_components_on_a_scripted_step():
     assert float(big.step_rewards(small, small, jnp.zeros((5, 8)), jnp.zeros((5, 8)))["D"][0]) == pytest.approx(1.0)
 
 
-@pytest.mark.parametrize("scenario, variant, gate_max", [
-    ("ant_aggregation", "paper", math.inf), ("ant_aggregation_variant", "cohesion", math.inf),
-    ("ant_aggregation_formation", "formation", math.inf), ("ant_aggregation_formation_cap", "formation", 1.0),
-    ("ant_aggregation_formation_net", "formation", 1.0), ("ant_aggregation_rendezvous", "wide", math.inf),
-    ("ant_aggregation_rendezvous_eq6", "paper", math.inf), ("ant_aggregation_mates", "wide", math.inf)])
-def test_fitness_variant_scenarios(scenario, variant, gate_max):
-    task = build(load_scenario(scenario)).task
-    assert task.mate_sensor == scenario.endswith("_mates") and task.obs_dim == (31 if task.mate_sensor else 28)
-    assert (task.fitness_variant, task.gate_max, task.kernel_width) == (variant, gate_max, 0.5)
-    assert task.gate_penalty == scenario.endswith("_net")
-    rendezvous = "rendezvous" in scenario  # a shared waypoint 10 m ahead, progress towards it
+# The per-step values of the flag-based code this registry replaced (fitness_variant, gate_penalty;
+# commit ba4486b), taken from it on a scripted step of three ants, eagerly on the CPU (float32):
+# the named fitness functions and the ``progress`` readings reproduce them bit for bit.
+_XY = [[0.0, 0.0], [1.5, 0.0], [0.0, 2.0]]
+_MOVE = [[0.03, 0.04], [0.0, 0.0], [-0.02, 0.01]]
+_DEV0 = [0.45, 0.2, 0.9]
+BEFORE_COMPONENTS = {  # fitness_variant = "paper" (the components do not depend on it)
+    "P": [12.121212, 0.0, 5.4207697], "D": [1.3825412e-11, 1.6252788e-23, 4.274184e-33],
+    "S": [-0.01, -0.0003125, -0.000112500005], "J": [-0.3, -0.1, -0.0],
+    "D_wide": [0.60647595, 0.35012132, 0.22522525], "G": [1.49169, 0.5223196, 1.3625333]}
+BEFORE = [  # (old keys, new keys, the components that differ from BEFORE_COMPONENTS, F)
+    ({}, {"fitness": "eq6"}, {}, [11.811212, -0.1003125, 5.420657]),
+    ({"target": (10.0, 0.0), "progress": "target"}, {"fitness": "eq6", "target": (10.0, 0.0), "progress": "target"},
+     {"P": [7.253242, 0.0, -5.2302966]}, [6.9432416, -0.1003125, -5.230409]),
+    ({"fitness_variant": "wide"}, {"fitness": "wide"}, {}, [12.417687, 0.24980882, 5.6458826]),
+    ({"fitness_variant": "wide", "target": (10.0, 0.0), "progress": "target"},
+     {"fitness": "wide", "target": (10.0, 0.0), "progress": "target"},
+     {"P": [7.253242, 0.0, -5.2302966]}, [7.5497174, 0.24980882, -5.0051837]),
+    ({"fitness_variant": "cohesion"}, {"fitness": "cohesion"}, {}, [7.041223, -0.1003125, 1.2207817]),
+    ({"fitness_variant": "cohesion", "gate_penalty": True}, {"fitness": "cohesion_net"}, {},
+     [7.1592803, -0.035324633, 1.2207817]),
+    ({"fitness_variant": "formation"}, {"fitness": "formation"}, {}, [17.771091, -0.1003125, 7.3858666]),
+    ({"fitness_variant": "formation", "gate_max": 1.0}, {"fitness": "formation", "gate_max": 1.0},
+     {"G": [1.0, 0.5223196, 1.0]}, [11.811212, -0.1003125, 5.420657]),
+    ({"fitness_variant": "formation", "gate_max": 1.0, "gate_penalty": True}, {"fitness": "formation_net", "gate_max": 1.0},
+     {"G": [1.0, 0.5223196, 1.0]}, [11.811212, -0.052544463, 5.420657]),
+    ({"fitness_variant": "formation", "gate_penalty": True}, {"fitness": "formation_net"}, {},
+     [17.623583, -0.052544463, 7.3858666]),
+    ({"fitness_variant": "formation", "kernel_width": 0.3, "gate_max": 1.2},
+     {"fitness": "formation", "kernel_width": 0.3, "gate_max": 1.2},
+     {"D_wide": [0.43453288, 0.17392592, 0.08337359], "G": [1.2, 0.33876142, 1.2]}, [14.235455, -0.1003125, 6.5048113]),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("old, new, differ, f_before", BEFORE, ids=[",".join(f"{k}={v}" for k, v in b[1].items()) for b in BEFORE])
+def test_named_fitness_reproduces_the_flags_bit_for_bit(old, new, differ, f_before):
+    del old  # documents the flags each case replaces
+    task = AntAggregation(n_agents=3, **FAST, **new)
+    xy = jnp.array(_XY)
+    motors = jnp.zeros((3, 8)).at[0].set(1.0).at[1, 0].set(0.5).at[2, 3].set(-0.3)
+    joints = jnp.zeros((3, 8)).at[0, :3].set(1.0).at[1, 0].set(-0.995).at[2, 0].set(0.98)
+    r = task.step_rewards(xy, xy + jnp.array(_MOVE), motors, joints, jnp.array(_DEV0))
+    r["F"] = task.step_fitness(r)
+    expected = {**BEFORE_COMPONENTS, **differ, "F": f_before}
+    assert set(r) == set(expected)
+    for k, v in r.items():
+        assert v.dtype == jnp.float32 and v.shape == (3,), k
+        np.testing.assert_array_equal(np.asarray(v), np.asarray(expected[k], np.float32), err_msg=k)
+
+
+# scenario -> (fitness, gate_max, mate sensor, waypoint 10 m ahead with progress towards it)
+ANT_SCENARIOS = {
+    "ant_aggregation": ("eq6", math.inf, False, False),
+    "ant_aggregation_variant": ("cohesion", math.inf, False, False),
+    "ant_aggregation_formation": ("formation", math.inf, False, False),
+    "ant_aggregation_formation_cap": ("formation", 1.0, False, False),
+    "ant_aggregation_formation_net": ("formation_net", 1.0, False, False),
+    "ant_aggregation_staged": ("formation", 1.0, False, False),
+    "ant_aggregation_rendezvous": ("wide", math.inf, False, True),
+    "ant_aggregation_rendezvous_eq6": ("eq6", math.inf, False, True),
+    "ant_aggregation_staged_rendezvous": ("wide", math.inf, False, True),
+    "ant_aggregation_mates": ("wide", math.inf, True, False),
+    "ant_aggregation_wide": ("wide", math.inf, False, False),
+}
+
+
+@pytest.mark.parametrize("scenario", list(ANT_SCENARIOS))
+def test_fitness_variant_scenarios(scenario):
+    fitness, gate_max, mates, rendezvous = ANT_SCENARIOS[scenario]
+    exp = build(load_scenario(scenario))
+    task = exp.task
+    assert task.mate_sensor == mates and task.obs_dim == (31 if task.mate_sensor else 28)
+    assert (task.fitness, task.gate_max, task.kernel_width) == (fitness, gate_max, 0.5)
+    # a shared waypoint 10 m ahead, progress towards it
     assert (task.target, task.progress) == (((10.0, 0.0), "target") if rendezvous else ((1000.0, 0.0), "displacement"))
+    assert exp.config["generations"] == 1250 and exp.config["description"]
+    staged = {"ant_aggregation_staged": ("ant_aggregation", "ant_aggregation_formation_cap"),
+              "ant_aggregation_staged_rendezvous": ("ant_aggregation_formation_net", "ant_aggregation_rendezvous")}
+    if scenario in staged:  # the first 80 generations are exactly the first scenario's, the rest the second's
+        first, last = staged[scenario]
+        [(until, stage)] = exp.stages
+        assert until == 80 and stage.task == build(load_scenario(first)).task
+        assert task == build(load_scenario(last)).task
+    else:
+        assert exp.stages == []
+    if scenario == "ant_aggregation_wide":  # the blind control of "mates"
+        assert task == build(load_scenario("ant_aggregation_mates", overrides=["task.mate_sensor=false"])).task
+    # the CI-sized profile and the paper's budget (Table 3) build for every ant scenario
+    quick = build(load_scenario(scenario, profile="quick"))
+    assert (quick.config["generations"], quick.task.n_steps, quick.strategy.n_pairs) == (2, 10, 2)
+    assert quick.task.fitness == fitness and all(u < 2 for u, _ in quick.stages)
+    paper = build(load_scenario(scenario, profile="paper"))
+    assert (paper.config["budget_eval_steps"], paper.config["replications"]) == (5e7, 30)
+    assert paper.task == task
 
 
 def test_a_fall_masks_the_rest_of_the_episode():

@@ -1,11 +1,9 @@
 """JAX's persistent compilation cache, on by default for the command line and the benchmarks.
 
-A trainer's first chunk compiles for tens of seconds (hole avoidance: ~55 s on an H100).
-With the cache, a later process that compiles the same program loads the executable
-instead. Measured on the 2-core CPU, first call of a short hole-avoidance generation:
-72.8 s without, 37.5 s with a warm cache (the rest is tracing and building the MJX
-model); the cache held 1.5 MB. JAX keys every entry by the program, the jax/jaxlib
-versions, the backend and the compile options, so a stale entry is never used.
+A trainer's first chunk of an MJX task compiles for tens of seconds. With the cache, a
+later process that compiles the same program loads the executable instead (what it
+saves is in ``benchmarks/results/NOTES.md``). JAX keys every entry by the program, the
+jax/jaxlib versions, the backend and the compile options, so a stale entry is never used.
 
 Where: ``$EVOJAX_SWARM_CACHE``, else ``$XDG_CACHE_HOME/evojax_swarm/jax``, else
 ``~/.cache/evojax_swarm/jax``. ``EVOJAX_SWARM_CACHE=0`` (or ``off``) turns it off, and a

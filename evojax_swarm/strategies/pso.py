@@ -34,7 +34,7 @@ Who does what: ``tell`` updates the personal bests and draws the new velocity
 with its key; the next ``ask`` moves the particles, ``x + v`` clipped to the box,
 and returns those positions (``state.positions`` holds where the particles were
 last evaluated). Moving in ``ask`` lets XLA write the new velocity once and read
-it once; moving at the end of ``tell`` made it fuse the whole update, random
+it once; moving at the end of ``tell`` would let it fuse the whole update, random
 numbers included, into both the velocity and the position output, and copy both
 buffers on every step of a scan.
 
@@ -133,9 +133,9 @@ def acceleration_weights(key: Array, shape: tuple[int, ...]) -> tuple[Array, Arr
     """The random factors ``r1, r2 ~ U[0, 1)``, one pair per particle and dimension.
 
     Why not ``jax.random.uniform``: drawing ``2 * pop * dim`` Threefry numbers
-    per generation is most of a PSO step on a CPU (at pop 256, dim 1000 it made
-    the step ~8x slower than evosax's PSO, which shares one r1, r2 per particle
-    over all dimensions). Instead one 32-bit word per (particle, dimension)
+    per generation is most of a PSO step on a CPU (the timing against evosax's
+    PSO, which shares one r1, r2 per particle over all dimensions, is in
+    ``benchmarks/results/NOTES.md``). Instead one 32-bit word per (particle, dimension)
     comes from a counter-based hash: the element index ``n`` is mapped to
     ``lowbias32(n * a + b)``, with ``a`` (odd) and ``b`` two words drawn from
     ``key`` by Threefry, and the word's two 16-bit halves are r1 and r2

@@ -104,19 +104,38 @@ def reproduce(study: Study, ctx: StudyContext) -> list[dict]:
     profile = study.profiles[ctx.profile]
     if ctx.replications is None:
         ctx.replications = profile.replications
+    record = ctx.out_dir / "study.json"
+    before = json.loads(record.read_text()) if ctx.resume and record.exists() else {}
+    if before and before.get("profile") != ctx.profile:
+        raise ConfigError(f"--resume {ctx.out_dir}: it was run with profile {before.get('profile')!r}, "
+                          f"not {ctx.profile!r}")  # fmt: skip
     t0 = time.perf_counter()
     study.run(ctx)
-    wall = time.perf_counter() - t0
-    return measure(study, ctx.out_dir, profile=ctx.profile, wall_s=wall)
+    wall = time.perf_counter() - t0 + float(before.get("wall_s") or 0.0)  # a resumed study adds its time
+    record.write_text(json.dumps({"study": study.name, "profile": ctx.profile, "device": device_label(),
+                                  "command": command_line(), "wall_s": wall}, indent=1) + "\n")  # fmt: skip
+    return measure(study, ctx.out_dir)
 
 
-def measure(study: Study, out_dir: Path, *, profile: str, wall_s: float | None = None,
-            command: str | None = None, device: str | None = None) -> list[dict]:
-    """Measure a study's claims from what its run wrote; write fidelity.{jsonl,md}."""
-    samples = study.measure(Path(out_dir))
-    rows = fidelity_rows(study, samples, profile=profile, command=command or command_line(),
-                         device=device or device_label(), run_dir=str(out_dir), wall_s=wall_s)  # fmt: skip
-    write_fidelity(Path(out_dir), rows)
+def measure(study: Study, out_dir: Path, *, profile: str | None = None, device: str | None = None,
+            command: str | None = None) -> list[dict]:
+    """Measure a study's claims from what its run wrote; write fidelity.{jsonl,md}.
+
+    Profile, device, command and wall time come from the run's ``study.json`` (written by
+    :func:`reproduce`); for a directory written otherwise (an earlier committed run) they
+    must be given, and the device given must be the one the run used.
+    """
+    out_dir = Path(out_dir)
+    record = out_dir / "study.json"
+    info = json.loads(record.read_text()) if record.exists() else {}
+    profile = profile or info.get("profile")
+    device = device or info.get("device")
+    if profile is None or device is None:
+        raise ConfigError(f"{out_dir}: no study.json; say the run's --profile and --device (e.g. gpu:NVIDIA_H100_80GB_HBM3)")
+    samples = study.measure(out_dir)
+    rows = fidelity_rows(study, samples, profile=profile, command=command or info.get("command") or command_line(),
+                         device=device, run_dir=str(out_dir), wall_s=info.get("wall_s"))  # fmt: skip
+    write_fidelity(out_dir, rows)
     return rows
 
 

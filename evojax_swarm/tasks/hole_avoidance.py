@@ -17,7 +17,7 @@ What the paper fixes, and where it is here
   0.15 m/s". What the task geometry depends on is the linear speed (arena and zones
   against the distance covered), and our s-bot's wheel radius is the TSMC-B one
   (r_w = 2.19 cm, not the 1.5 cm of this paper's model), so ``max_wheel_speed``
-  defaults to 0.15 m/s / r_w = 6.85 rad/s (measured: 0.148 m/s for a straight line).
+  defaults to 0.15 m/s / r_w = 6.85 rad/s.
 - The turret motor: the paper says "half of the difference" of the wheel speeds;
   TSMC-B says k = r_w / d_w, the ratio at which the turret stays still in the world
   while the chassis turns in place. We keep TSMC-B's k = r_w / d_w (0.243 for our
@@ -70,10 +70,8 @@ Where the paper is silent (our assumptions)
   arena (the rigid chain tips). ``fall_rule="sbot"`` (any chassis centre over a
   hole or outside) is the strict alternative: with the ground sensors 4.2 cm ahead of
   the centre, it leaves a chain at 0.15 m/s about 3 cycles between the first reading
-  and the fall: over 10 replications x 90 generations on the H100, each generation's
-  best genome survived 1.4 % of its e2 epochs in the last 10 generations (27 % under
-  ``"body"`` after 80). ``fall_rule="centroid"`` alone is
-  the permissive one. Within the 5.8 cm band our wheels keep their traction over the
+  and the fall (how the two rules compare in evolution is in
+  ``benchmarks/results/NOTES.md``). ``fall_rule="centroid"`` alone is the permissive one. Within the 5.8 cm band our wheels keep their traction over the
   edge. Once fallen, the world is frozen (the physics state of the fall is kept for
   the remaining steps: a masked fixed-length scan) and scoring stops.
 - *Zones visited by whom.* The paper: "the arena is virtually divided in 25 square
@@ -100,13 +98,6 @@ Where the paper is silent (our assumptions)
   100 epochs with :func:`evojax_swarm.tasks.post_evaluate` (Table 1), which runs
   genomes over many epochs in one compiled call and returns per-epoch fitness and
   components.
-
-Cost (2-core CPU shared with other jobs, load average 4-6): one generation of the
-scenario (100 genotypes x 5 epochs x 350 cycles x 10 physics steps = 1.75M
-env-steps) runs in 89 s (19.7k env-steps/s) after a first call of 154 s with the
-compilation; 100 generations are about 2.5 h on this CPU. On one NVIDIA H100 80GB
-HBM3, 10 replications run together (``Trainer.run_many``) at 3.39 s per generation of
-all 10 (5.2M env-steps/s) after ~55 s of compilation: 10 x 100 in about 6.6 min.
 """
 
 from __future__ import annotations

@@ -35,7 +35,7 @@ Run-and-tumble persistence: the paper programs runs of mean 2 s and tumbles of
 numbers give 4.3 s (:func:`persistence_time`; tumbles of Exp(4 s) at 45 deg/s turn
 by 180 deg on average). The exoskeleton needs ~1 / (|kappa| v0) = 3.2 s to turn a
 robot pushing on an obstacle, so with 2-s runs the two designs barely differ.
-``tau_run = 8.95 s`` (:func:`tau_run_for_persistence`) gives the measured 18 s
+``tau_run = 8.95 s`` (:func:`tau_run_for_persistence`) gives the paper's 18 s
 and is what the experiments use by default; both are reported.
 
 Scaling with N (Fig. 6G-H): :func:`scaled_arena` keeps the packing fraction
@@ -312,7 +312,7 @@ class Phototaxis(EpisodeTask):
     neighbours: str = "auto"
     v0: float = C.V0_MORPHOBOT
     rot_diffusion: float = 0.01
-    tau_run: float = C.TAU_RUN  # s; 8.95 gives the paper's measured persistence of 18 s
+    tau_run: float = C.TAU_RUN  # s; 8.95 gives the paper's persistence time of 18 s
     sensor_noise: float = 0.0
 
     default_policy = ("perceptron", {"activation": "sigmoid"})

@@ -24,8 +24,8 @@ and updates them when it meets another robot (DESIGN.md, "Online learning").
   paper's Algorithm S1 (Supplementary Materials) is not available here; these
   are the two readings of the text. Inheriting lets a robot stopped in the dark
   next to a lit robot refresh a high reward forever (it re-adopts every round),
-  which traps wrong policies at the spot's rim: at N = 64 it reaches F ~ 0.35
-  after 20 min against ~0.5 when restarting, and the paper reports 0.4 -> 0.55.
+  which can trap wrong policies at the spot's rim. The paper reports F rising from
+  0.4 to 0.55; what each reading reaches here is in ``benchmarks/results/NOTES.md``.
 
 Neighbours within range are found through a second cell grid with cells of the
 communication range (fixed capacity, with a sticky ``comm_overflow`` flag like

@@ -46,10 +46,10 @@ def _pair_xy(sep_x, sep_y, contact, k_rep):
     ``k (R_i + R_j - d) / d`` with one rsqrt. The ``d2 > 0`` guard of the rsqrt
     must not be the ``touching`` test: XLA may compute ``d2`` with an FMA in one
     fusion and without in another, and when the two tests disagree for a pair at
-    the contact distance, the guarded ``d2 = 1`` made the force jump to
-    ``k (contact - 1) sep`` (up to ~1 N on equal Morphobots, seen on CPU in 3 of 8
-    swarms after 200 benchmark steps). Now a disagreement only decides between 0
-    and a force of ~1 ulp. The final ``where`` keeps NaN discs from leaking.
+    the contact distance, a guarded ``d2 = 1`` would make the force jump to
+    ``k (contact - 1) sep`` (about 1 N on equal Morphobots). Here a disagreement
+    only decides between 0 and a force of ~1 ulp. The final ``where`` keeps NaN
+    discs from leaking.
     """
     d2 = sep_x * sep_x + sep_y * sep_y
     touching = (d2 < contact * contact) & (d2 > 0)
@@ -75,7 +75,7 @@ def _cutoff_exceeded(grid: CellGrid, radius: Array, in_play: Array) -> Array:
 
 def _default_batch(n: int) -> int:
     # On CPU, chunks of discs keep the [chunk, 9 * capacity] temporaries in cache
-    # (2x faster at n = 8192 on a 2-core Xeon); accelerators take all discs at once.
+    # (timing: benchmarks/results/NOTES.md); accelerators take all discs at once.
     return min(n, 512) if jax.default_backend() == "cpu" else n
 
 

@@ -31,44 +31,10 @@ Cost per step: ``capacity`` scatters of ``n`` indices, one scatter of the discs'
 data, and ``9 * capacity`` pair evaluations per disc; no sort (XLA's CPU sort is
 slow) and no scatter of forces.
 
-Measurements (CPU only, 2 shared Xeon cores under other load, jax 0.10.2; ratios
-of the old code to this one, interleaved in one process, compile apart; the
-benchmark system of ``benchmarks/active2d_scaling.py``, packing 0.5, capacity 4,
-dt = 0.01 s, rbg keys):
-
-* where a step goes (8 swarms x 8192, vmapped): contact forces ~80 % (of that
-  the cell build ~10 %, the rest the windowed gathers of the 3 x 12 candidate
-  slots and the pair law; a variant that only gathers is no faster), random
-  numbers (``normal(n, 3)`` + ``bits(n)``) ~20 %, walls and holes < 1 %; rbg and
-  threefry cost the same on CPU;
-* full rollout, old / new: 1 x 512: 1.03; 1 x 2048: 1.14; 1 x 8192: 1.15-1.16;
-  8 x 512: 1.37-1.39; 8 x 2048: 1.05; 8 x 8192: 1.05; 16 x 8192: 1.02 (the force
-  pass alone, outside a rollout: 0.96-1.01, i.e. within noise);
-* tried and rejected on CPU: a per-cell dense pass (``[cap, nx, ny]`` arrays,
-  static shifted slices, all 9 neighbour cells or the half shell of 5 with the
-  reactions added by shifted pads: no gathers, but 144 or 80 slot pairs per cell
-  against 36 per disc at 0.64 discs per cell): 6x and 4x slower (with the
-  capacity axis minor: 15x, 10x); candidate index gathers ``[n, 36]`` instead of
-  windowed slices: 2x slower (4x without chunks); three windows summed apart, or
-  x, y, r sliced apart: 1.5x slower; chunks of 128 / 2048 discs: 1.1x / 1.5x
-  slower than 512; ``k max(contact / d - 1, 0)`` without ``where``: as fast
-  standalone but 2x slower inside an unbatched rollout (XLA CPU codegen). A
-  Verlet skin cannot be exact here: cells are exactly the cutoff wide, so a skin
-  needs larger cells (more discs per cell, a new capacity meaning).
-
-Fixed on the way: the old pair law gave a pair at the contact distance a kick
-of up to ``k (1 - R_i - R_j) d`` (0.7-1.1 N, in 3 of 8 benchmark swarms after 200
-steps; the dense path had it too, so the equivalence tests could not see it): see
-``forces._pair_xy``. Against a float64 reference the grid forces now agree to
-2e-7 N.
-
-On the H100 (one NVIDIA H100 80GB HBM3, jax 0.11.2, the same benchmark; before and
-after are runs of different days on the same card model, not one interleaved run),
-agent-steps/s before -> after these passes (unrolled, no while loop; dropped instead
-of contended scatters; no ``bincount``; the ``n``-sized data scatter): 1 x 512
-6.8e6 -> 9.9e6, 1 x 2048 2.5e7 -> 3.8e7, 1 x 8192 7.5e7 -> 1.4e8, 16 x 8192
-4.9e8 -> 7.1e8, 64 x 8192 5.4e8 -> 8.6e8 (1.4-1.9x). Files:
-``benchmarks/results/active2d_scaling_gpu_nvidia_h100_80gb_hbm3{,_after_fix}.jsonl``.
+Why this layout and not a sort, a per-cell dense pass or a Verlet skin: the
+measurements and the variants tried are in ``benchmarks/results/NOTES.md``. (A
+Verlet skin cannot be exact here: cells are exactly the cutoff wide, so a skin would
+need larger cells, more discs per cell and a new meaning of capacity.)
 """
 
 from __future__ import annotations

@@ -21,76 +21,19 @@ PyBullet's AntBullet and brax's ``ant``), written here from its dimensions:
 Physics step ``timestep`` defaults to AntBullet's 0.0165 / 4 s (4 substeps per
 0.0165 s control step).
 
-Solver: CG, 4 iterations, 4 line-search steps (:data:`SOLVER`, the task's default).
-The fast path of :mod:`.stepping` (Newton, 1 iteration, 4 line-search steps) is
-*unstable* for the ant; the previous default, Newton 4 / 8, is stable but slow.
+Solver: CG, 4 iterations, 4 line-search steps (:data:`SOLVER`, the task's default),
+chosen for speed and fidelity (stability against C MuJoCo's default solver); the
+measurements are in ``benchmarks/results/NOTES.md``. CG needs no Hessian and no
+Cholesky: its preconditioner is ``M^-1``, the sparse LDL that the step factors
+anyway, and an iteration costs ``J p`` and ``J^T f``, where Newton would build the
+``70 x 70`` Hessian ``M + J^T D J`` and factor it in every iteration. So there is no
+factorisation of the Hessian, and no path to the CPU LAPACK deadlock of :mod:`.stepping`.
 
-Speed (measured on the 2-core CPU, shared with other jobs: ratios within one run)
--------------------------------------------------------------------------------
 Size of one MJX step: ``nv = 70``, ``ncon = 49`` contact slots (25 floor, condim 3;
-24 ant-ant, condim 1), ``efc_J`` f32[164, 70]: 100 pyramidal floor rows, 40
-joint-limit rows (every hinge, always present), 24 ant-ant rows. C MuJoCo builds
-only the active rows: over 4000 random-control steps it has 2.0 contacts and 15.7
-rows on average (at most 8 and 39), a tenth of MJX's.
-
-Why MJX was slow and flat in batch (~0.8-0.9k steps/s at batch 1, ~0.7k at 64, vs
-11.6k for ``mj_step``): the step is dominated by dense linear algebra that costs
-the same per world at any batch, not by per-op overhead (which is what batching
-amortises, and what dominated the 18-dof swarm-bot). Newton pays per iteration the
-Hessian ``M + J^T D J`` (164 x 70 x 70, ~0.8 M multiply-adds) and a 70 x 70
-Cholesky; 4 iterations factor 5 times per step (one for the initial context). The
-pure-JAX Cholesky (:func:`.stepping.jax_cholesky`, 70 sequential column steps of a
-70 x 70 matvec) costs 79 us per factor + solve at batch 1 and 64 us per matrix at
-batch 64, against 18 / 16 us for LAPACK: linear in batch either way. Microseconds
-per physics step at batch 1 (one run; Newton 4 / 8, sparse, pure-JAX Cholesky,
-implicit damping = 1293 us):
-
-=========================================  =======  ====================================
-variant                                    us/step  note
-=========================================  =======  ====================================
-Newton 4 / 8 (previous default)             1293
-  1 / 2 iterations                          617/958  ~170-340 us per Newton iteration
-  4 line-search steps instead of 8          1216     -6%
-  eulerdamp off (no M + hD factorisation)   1211     -6% (sparse LDL, not LAPACK)
-  dense Jacobian                            1397     +8%
-  no ant-ant pairs                           947     -27%: 24 rows + 250 broad-phase pairs
-=========================================  =======  ====================================
-
-A second run (another job on the core, so only its own rows compare): Newton 4 / 8
-with LAPACK's Cholesky 1018 us (Newton 1 / LAPACK 378); CG 4 / 8 607 us, CG 8 / 8
-868, CG 1 / 8 309. Pieces of a 1270 us step at batch 1 (each jitted alone, its
-input perturbed so that nothing is hoisted): ``fwd_position`` 150 (kinematics 37,
-com + crb 26, sparse ``factor_m`` 30, collision 38: the 250 ant-ant candidates'
-broad phase and 24 sphere/capsule tests, make_constraint 42), ``fwd_velocity``
-34, ``fwd_acceleration`` 26, Euler with implicit damping 35, the solver the rest.
-So the collision functions (capsule-capsule, sphere-capsule) are not the
-bottleneck: the ant-ant pairs cost mostly through their 24 constraint rows in every
-solver iteration.
-
-CG needs no Hessian and no Cholesky at all: its preconditioner is ``M^-1``, the
-sparse LDL that the step factors anyway, and an iteration costs ``J p`` and
-``J^T f`` (164 x 70). That removes the LAPACK question (no factorisation of the
-Hessian, so no deadlock path on CPU) and halves the step: at batch 16, one run,
-CPU time per world-step 775 us (Newton 4 / 8) against 338 us (CG 4 / 4), 2.3x
-(1.3k -> 3.0k physics steps/s of CPU time; ``benchmarks/mjx_ants.py speed
---solver newton --iterations 4 --ls-iterations 8`` times the old default).
-
-Stability, C MuJoCo with the same options, random full-torque controls redrawn
-every control step, 1000 control steps (4 ms physics steps x 4), seeds 0-3: the
-highest torso (m; the lowest is 0.22-0.24 everywhere: ants fall and lie on their
-torso):
-
-==================  =====================  ==================  ==================
-Newton 100 / 50     1.06 1.14 1.11 1.29    CG 4 / 4 (default)  1.28 1.40 1.23 1.05
-Newton 4 / 8        0.97 0.98 1.25 1.13    CG 4 / 8            1.32 1.17 1.12 1.25
-Newton 2 / 8        1.69 1.64 1.21 1.50    CG 6 / 4            1.16 1.30 1.08 1.21
-Newton 1 / 4        diverges (3.0 s, 1.5 s, 2.8 s, 1.0 s)    CG 2 / 8            2.59 2.42 1.32 1.39
-==================  =====================  ==================  ==================
-
-CG 4 / 4 stays within MuJoCo's defaults' range (+0.1 m at most); 2 iterations of
-either solver let ants hop (1.5-2.6 m), Newton with 1 diverges.
-MJX (float32) with CG 4 / 4, the same test on 4 worlds: every state finite,
-torsos 0.21-1.30 m.
+24 ant-ant, condim 1), and ``efc_J`` f32[164, 70]: 100 pyramidal floor rows, 40
+joint-limit rows (every hinge, always present) and 24 ant-ant rows. MJX's dense
+linear algebra costs the same per world at any batch size, where C MuJoCo builds
+only the rows that are active.
 
 Contacts, pruned for MJX (its cost grows with every candidate pair, each one a
 fixed contact slot and constraint rows, whether touching or not):
@@ -154,7 +97,7 @@ LEG_SIGNS = ((1, 1), (-1, 1), (-1, -1), (1, -1))
 #: ankle hinge ranges in degrees; each points its shin towards the floor
 ANKLE_RANGES = ((30.0, 70.0), (-70.0, -30.0), (-70.0, -30.0), (30.0, 70.0))
 HIP_RANGE = (-30.0, 30.0)
-#: the ant's solver options (module docstring, "Speed"): CG, 4 iterations, 4 line-search steps
+#: the ant's solver options (module docstring, "Solver"): CG, 4 iterations, 4 line-search steps
 SOLVER = SolverOptions(solver="cg", iterations=4, ls_iterations=4)
 
 

@@ -31,8 +31,7 @@ the index tables the task needs (:class:`SwarmModel`). Links join turrets (the g
   collides them; unlinked turrets collide where they can meet (loops, or ranges
   beyond 60 degrees). ``pivot_range=None`` is the free pivot: free s-bots joined by
   ``connect`` equalities (ball-and-socket), bounded only by turret-turret
-  cylinder contacts (the model of the first reproduction, 111 cm instead of 151 cm
-  in the line-4 generalization test).
+  cylinder contacts.
 
 With rigid or welded links the turrets never touch, so robot-robot contacts are
 pruned entirely: the only contacts are the 4 sphere-plane contacts of each s-bot
@@ -302,7 +301,7 @@ def swarm_mjcf(
         # One rigid body: the turrets (and the object) welded exactly, no constraint rows.
         # The grippers hold the object horizontally only: it slides freely along the
         # vertical, so it rests on the floor with its own weight. Fused rigidly, it
-        # would carry most of the swarm-bot's weight (12 of 27 N, measured) and its
+        # would carry most of the swarm-bot's weight (12 of 27 N) and its
         # friction would pin the swarm-bot to the floor.
         centre = pos.mean(axis=0)
         parts = [sbot_xml(i, (pos[i, 0] - centre[0], pos[i, 1] - centre[1], 0.0), g, free=False) for i in range(n)]

@@ -14,7 +14,7 @@ Body tree of one s-bot (the gripper links *turrets*, so the turret is the root):
                    turret's rotation relative to the chassis), site "traction{i}"
         wheel_left{i}, wheel_right{i}   spheres on hinges (axis +y: positive = forward)
 
-Modelling choices (each one measured, see tests/test_mjx_sbot.py):
+Modelling choices (each one checked by tests/test_mjx_sbot.py):
 
 - Only the two wheels and the two casters touch the floor (sphere-plane contacts);
   the chassis box and the turret cylinder never collide with the floor, so no

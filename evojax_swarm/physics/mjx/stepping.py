@@ -1,7 +1,7 @@
 """Batched MJX stepping on the fast path, without LAPACK on CPU.
 
-See the package docstring (:mod:`evojax_swarm.physics.mjx`) for the measurements
-behind every choice made here. In short:
+See the package docstring (:mod:`evojax_swarm.physics.mjx`) for the reasons behind
+every choice made here (the timings are in ``benchmarks/results/NOTES.md``). In short:
 
 - **Solver options decide the speed.** :func:`configure` applies what
   ``mujoco.mjx._src.test_util.benchmark`` applies: Newton, ``iterations = 1`` (the
