@@ -94,14 +94,20 @@ def test_resume_run_dir_continues_in_place(tmp_path):
         (["--resume", "/no/such/run"], "/no/such/run"),
     ],
 )
-def test_bad_input_is_one_line_error(tmp_path, args, needle):
-    proc = subprocess.run([sys.executable, "-m", "evojax_swarm.cli", "run", *args, "--out", str(tmp_path / "x")],
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 2, proc.stderr
-    lines = [l for l in proc.stderr.splitlines() if l.strip()]
-    assert len(lines) == 1, proc.stderr
-    assert "Traceback" not in proc.stderr
+def test_bad_input_is_one_line_error(tmp_path, capsys, args, needle):
+    # in-process (a raw exception would fail the test); the process exit is checked below
+    assert cli.main(["run", *args, "--out", str(tmp_path / "x"), "--quiet"]) == 2
+    lines = [l for l in capsys.readouterr().err.splitlines() if l.strip()]
+    assert len(lines) == 1, lines
     assert needle in lines[0]
+
+
+def test_bad_input_exits_2_from_the_process(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "evojax_swarm.cli", "run", "noisy_rosenbrock", "--set", "bogus=1",
+                           "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=300)
+    lines = [l for l in proc.stderr.splitlines() if l.strip() and "warp" not in l]
+    assert proc.returncode == 2 and len(lines) == 1 and "bogus" in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr
 
 
 def test_a_torn_checkpoint_is_rejected_cleanly(tmp_path):

@@ -25,6 +25,8 @@ study on obstacle avoidance", "Co-learning obstacle avoidance") on active2d:
   finds), ``dv = |v_l - v_r| / (2 v_max)``, both from the motor commands, and
   ``i`` the highest of the 8 readings the robot acted on; accumulated over the
   evaluation span and divided by the number of control steps, so ``0 <= Phi <= 1``.
+  Logged beside it, not scored: ``forward = (v_l + v_r) / (2 v_max)``, the signed
+  mean wheel speed (> 0: the front, with 6 of the 8 sensors, leads).
 
 Team mapping (Pugh et al.'s scenarios):
 
@@ -302,7 +304,7 @@ class KheperaObstacleAvoidance(EpisodeTask):
     # -- fitness -----------------------------------------------------------------
     def init_score(self, world: KheperaWorld):
         z = jnp.zeros((self.n_agents,), jnp.float32)
-        return {"phi": z, "speed": z, "straightness": z, "clearance": z}
+        return {"phi": z, "speed": z, "straightness": z, "clearance": z, "forward": z}
 
     def score(self, score, world: KheperaWorld, new_world: KheperaWorld, actions: Array):
         w = 2.0 * actions - 1.0  # wheel commands over v_max, in [-1, 1]
@@ -310,7 +312,8 @@ class KheperaObstacleAvoidance(EpisodeTask):
         straightness = 1.0 - jnp.sqrt(jnp.abs(w[:, 0] - w[:, 1]) / 2.0)  # 1 - sqrt(dv)
         clearance = 1.0 - jnp.max(world.ir, axis=1)  # 1 - i, the readings acted on
         phi = speed * straightness * clearance
-        new = {"phi": phi, "speed": speed, "straightness": straightness, "clearance": clearance}
+        forward = (w[:, 0] + w[:, 1]) / 2.0  # signed V: which side leads (not scored)
+        new = {"phi": phi, "speed": speed, "straightness": straightness, "clearance": clearance, "forward": forward}
         return {k: score[k] + new[k] for k in score}
 
     def finalize(self, score, world: KheperaWorld):

@@ -1,0 +1,568 @@
+"""What the Morphobot studies (Ben Zion et al. 2023, Figs. 5-7) share: their parameter
+files, the phototaxis and social-learning runners, and their result files.
+
+Parameter files are ``scenarios/morphobots/<name>.toml`` in the one scenario format
+(:mod:`evojax_swarm.config`): a top-level ``seed``, an ``[experiment]`` table of the
+experiment's parameters, ``[profile.quick.experiment]`` / ``[profile.paper.experiment]``
+for the CI-sized and the paper-sized runs, ``extends`` for the keys files share
+(``robots.toml``: the robot model; ``arena.toml``: the phototaxis arena).
+:func:`read_experiment` reads one under the study's profile and checks its keys against
+the experiment's parameter dataclass (an unknown or missing key is a ConfigError that
+names it).
+
+Every experiment writes ``morphobots_<name>.jsonl`` (one JSON line per record),
+``morphobots_<name>.md`` (our table) and ``morphobots_<name>.png`` into the study's run
+directory; its ``measure`` reads the ``.jsonl`` back (:func:`read_records`), so the
+committed results of the earlier ``benchmarks/morphobots.py`` (same names and formats;
+paper-sized runs as ``morphobots_<name>_full.jsonl``) are measured again.
+
+The phototaxis runner (experiments c, d, f): ``len(designs) x seeds`` swarms in one
+vmapped, compiled chunk function; a robot's drive follows the perceptron of Fig. 7B
+on its light reading (the calibrated policy of Fig. 6 is the perceptron (-1, P_th)).
+A robot stopped in the light can be made harder to push than a moving one
+(``stopped_mobility``, x its mobility): the paper does not say what a Kilobot with its
+vibration motors off does when pushed; 1 (as mobile as a moving robot) is the default.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import math
+import time
+import typing
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from evojax_swarm import struct
+from evojax_swarm.config import ConfigError
+from evojax_swarm.io.report import device_label, markdown_table
+from evojax_swarm.physics import active2d as a
+from evojax_swarm.physics.active2d import constants as C
+from evojax_swarm.physics.active2d import render
+from evojax_swarm.studies.base import StudyContext
+from evojax_swarm.studies.runner import load_study_scenario
+from evojax_swarm.tasks import social_learning as sl
+from evojax_swarm.tasks.morphobots import (
+    fast_key,
+    kappa_of,
+    perceptron_go,
+    phototaxis_system,
+    placement_sites,
+    random_placement,
+    scaled_arena,
+    tau_run_for_persistence,
+)
+
+Array = jax.Array
+
+__all__ = [
+    "PAPER",
+    "DESIGNS",
+    "COLOURS",
+    "CALIBRATED_WEIGHTS",
+    "TAU_P_PAPER",
+    "read_experiment",
+    "experiment_params",
+    "device_label",
+    "markdown_table",
+    "write_results",
+    "read_records",
+    "figure",
+    "stack_trees",
+    "tau_run_for",
+    "persistence_label",
+    "PhototaxisRun",
+    "phototaxis_batch",
+    "run_phototaxis",
+    "half_time",
+    "inner_share",
+    "learning_batch",
+    "run_learning",
+    "paired_ratio",
+    "block_ratios",
+]
+
+PAPER = "Ben Zion, Fersula, Bredeche & Dauchot 2023, Sci. Robot. 8, eabo6140"
+DESIGNS = ("fronter", "aligner")
+COLOURS = {"fronter": render.FRONTER, "aligner": render.ALIGNER}
+#: the calibrated policy of Fig. 6 as a perceptron: go iff -P + 0.5 > 0, i.e. P < P_th = 0.5
+CALIBRATED_WEIGHTS = (-1.0, 0.5)
+#: the persistence time the paper measures for its run-and-tumble robots ("tau_P ~ 18 s"), s
+TAU_P_PAPER = C.TAU_PERSISTENCE_PAPER
+#: top-level keys of a study parameter file besides [experiment]
+TOP_LEVEL = ("name", "description", "seed", "profile", "experiment")
+
+
+# -- parameter files -----------------------------------------------------------------------
+
+
+def _type_ok(value: Any, hint: Any) -> bool:
+    origin = typing.get_origin(hint)
+    if hint is bool:
+        return isinstance(value, bool)
+    if hint is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if hint is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if hint is str:
+        return isinstance(value, str)
+    if hint is dict or origin is dict:
+        return isinstance(value, dict)
+    if origin is tuple:
+        args = typing.get_args(hint)
+        return isinstance(value, (list, tuple)) and all(_type_ok(v, args[0]) for v in value)
+    return True
+
+
+def _type_name(hint: Any) -> str:
+    if typing.get_origin(hint) is tuple:
+        return f"an array of {_type_name(typing.get_args(hint)[0])}"
+    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string", dict: "a table"}.get(
+        hint, str(hint)
+    )
+
+
+def _coerce(value: Any, hint: Any) -> Any:
+    if hint is float:
+        return float(value)
+    if typing.get_origin(hint) is tuple:
+        inner = typing.get_args(hint)[0]
+        return tuple(_coerce(v, inner) for v in value)
+    return value
+
+
+def experiment_params(table: dict, params_cls: type, where: str):
+    """``table`` (an [experiment] table) as a ``params_cls`` dataclass: every key known,
+    every field without a default given, every value of its field's type."""
+    fields = {f.name: f for f in dataclasses.fields(params_cls)}
+    hints = typing.get_type_hints(params_cls)
+    for key in table:
+        if key not in fields:
+            raise ConfigError(f"{where}: unknown key 'experiment.{key}' (known: {', '.join(sorted(fields))})")
+    values = {}
+    for name, f in fields.items():
+        if name not in table:
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                raise ConfigError(f"{where}: 'experiment.{name}' is missing")
+            continue
+        if not _type_ok(table[name], hints[name]):
+            raise ConfigError(f"{where}: 'experiment.{name}' must be {_type_name(hints[name])}, got {table[name]!r}")
+        values[name] = _coerce(table[name], hints[name])
+    try:
+        return params_cls(**values)
+    except ValueError as e:
+        raise ConfigError(f"{where}: {e}") from None
+
+
+def read_experiment(ctx: StudyContext, name: str, params_cls: type) -> tuple[Any, int, dict]:
+    """``scenarios/morphobots/<name>.toml`` under the study's profile (and the user's
+    ``--set experiment.KEY=VALUE``): ``(params, seed, resolved scenario)``."""
+    raw = load_study_scenario(ctx, f"morphobots/{name}")
+    where = f"scenario morphobots/{name}"
+    for key in raw:
+        if key not in TOP_LEVEL:
+            raise ConfigError(f"{where}: unknown key '{key}' (known: {', '.join(TOP_LEVEL)})")
+    table = raw.get("experiment")
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where}: needs an [experiment] table")
+    seed = raw.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool):
+        raise ConfigError(f"{where}: 'seed' must be an integer, got {seed!r}")
+    return experiment_params(table, params_cls, where), seed, raw
+
+
+# -- result files ------------------------------------------------------------------------
+
+
+def plain(x):
+    """JSON-ready: arrays as lists, NaN as null."""
+    if isinstance(x, dict):
+        return {k: plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [plain(v) for v in x]
+    if isinstance(x, (np.generic, np.ndarray, jax.Array)):
+        x = np.asarray(x)
+        return plain(x.item()) if x.ndim == 0 else plain(x.tolist())
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def nan_for_null(x):
+    """JSON lines store NaN (a censored or missing value) as null: read it back as NaN."""
+    if isinstance(x, dict):
+        return {k: nan_for_null(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [nan_for_null(v) for v in x]
+    return math.nan if x is None else x
+
+
+def write_results(out_dir, stem: str, records: list[dict], table: str, fig=None, notes: str = "") -> dict:
+    """``<stem>.jsonl`` (one line per record), ``<stem>.md`` (the table and notes) and
+    ``<stem>.png`` (``fig``) under ``out_dir``. Returns the paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"jsonl": out / f"{stem}.jsonl", "table": out / f"{stem}.md"}
+    with open(paths["jsonl"], "w") as f:
+        for r in records:
+            f.write(json.dumps(plain(r)) + "\n")
+    paths["table"].write_text(table + ("\n\n" + notes.strip() + "\n" if notes else "\n"))
+    if fig is not None:
+        paths["png"] = out / f"{stem}.png"
+        fig.savefig(paths["png"], dpi=110)
+    return {k: str(v) for k, v in paths.items()}
+
+
+def results_path(out_dir, stem: str) -> Path | None:
+    """The ``.jsonl`` an experiment wrote into ``out_dir``: ``<stem>.jsonl``, or the one
+    profile-suffixed file the earlier driver wrote (``<stem>_full.jsonl``, ``_quick``)."""
+    out = Path(out_dir)
+    for name in (f"{stem}.jsonl", f"{stem}_full.jsonl", f"{stem}_quick.jsonl"):
+        if (out / name).is_file():
+            return out / name
+    return None
+
+
+def read_records(out_dir, stem: str) -> list[dict]:
+    """The records of ``<stem>.jsonl`` (see :func:`results_path`); [] if there is none."""
+    path = results_path(out_dir, stem)
+    if path is None:
+        return []
+    return [nan_for_null(json.loads(line)) for line in path.read_text().splitlines() if line.strip()]
+
+
+def figure(n_cols: int = 2, width: float = 5.5, height: float = 4.5):
+    """A bare Agg figure with ``n_cols`` axes side by side: ``(fig, axes)``."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width * n_cols, height))
+    FigureCanvasAgg(fig)
+    axes = [fig.add_subplot(1, n_cols, i + 1) for i in range(n_cols)]
+    return fig, axes
+
+
+def stack_trees(trees: Sequence[Any]) -> Any:
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
+
+
+# -- samples --------------------------------------------------------------------------------
+
+
+def paired_ratio(numerator: Sequence[float], denominator: Sequence[float]) -> np.ndarray:
+    """Element-wise ratio of two paired samples (NaN where the denominator is not > 0)."""
+    num, den = np.asarray(numerator, float), np.asarray(denominator, float)
+    return np.where(den > 0, num / np.where(den > 0, den, 1.0), np.nan)
+
+
+def block_ratios(numerator: np.ndarray, denominator: np.ndarray, n_blocks: int) -> np.ndarray:
+    """Ratios of the block means of two paired per-item samples (NaN items ignored):
+    the items are cut into ``n_blocks`` contiguous blocks (a ratio of means has no
+    per-item value; its spread comes from the blocks)."""
+    num, den = np.asarray(numerator, float), np.asarray(denominator, float)
+    blocks = np.array_split(np.arange(len(num)), max(1, min(n_blocks, len(num))))
+    out = []
+    for b in blocks:
+        n, d = num[b], den[b]
+        if np.any(np.isfinite(n)) and np.any(np.isfinite(d)) and np.nanmean(d) > 0:
+            out.append(np.nanmean(n) / np.nanmean(d))
+        else:
+            out.append(np.nan)
+    return np.asarray(out)
+
+
+# -- run-and-tumble ---------------------------------------------------------------------------
+
+
+def tau_run_for(persistence_s: float, rot_diffusion: float = 0.01) -> float:
+    """Mean run time for a run-and-tumble persistence time; ``<= 0``: the paper's 2 s."""
+    if persistence_s <= 0:
+        return C.TAU_RUN
+    return tau_run_for_persistence(persistence_s, rot_diffusion=rot_diffusion)
+
+
+def persistence_label(persistence_s: float) -> str:
+    return "tau_run 2 s (tau_P 4.3 s)" if persistence_s <= 0 else f"tau_P {persistence_s:g} s"
+
+
+# -- the phototaxis runner (experiments c, d, f) ----------------------------------------
+
+
+@struct.dataclass
+class PhototaxisRun:
+    """A batch of B phototaxis swarms of one size: worlds and params with a leading
+    swarm axis, each swarm's perceptron weights f32[B, 2], its label (design)."""
+
+    worlds: a.World
+    params: a.Params
+    weights: Array
+    keys: Array
+    stopped_mobility: Array
+    designs: tuple = struct.field(static=True)
+
+
+def phototaxis_batch(
+    seed: int,
+    n_agents: int,
+    designs: Sequence,
+    n_seeds: int,
+    *,
+    weights=CALIBRATED_WEIGHTS,
+    stopped_mobility: float = 1.0,
+    kappa_factor: float = 1.0,
+    scale_with_agents: bool = True,
+    arena_diameter: float = C.ARENA_DIAMETER,
+    spot_diameter: float = C.SPOT_DIAMETER,
+    **system,
+) -> PhototaxisRun:
+    """``len(designs) * n_seeds`` swarms (design-major): random placements, one per
+    seed, shared by every design (paired comparison). A design is a name, or
+    ``(name, {system overrides})``; its kappa is Table 1's times ``kappa_factor``.
+    ``weights``: one (w, b) for all, or f32[len(designs), 2]."""
+    if scale_with_agents:
+        arena_diameter, spot_diameter = scaled_arena(
+            n_agents, arena_diameter=arena_diameter, spot_diameter=spot_diameter
+        )
+    entries = [(d, {}) if isinstance(d, str) else d for d in designs]
+    systems = [
+        phototaxis_system(n_agents, kappa_factor * kappa_of(d), arena_diameter=arena_diameter,
+                          spot_diameter=spot_diameter, **{**system, **extra})
+        for d, extra in entries
+    ]  # fmt: skip
+    spec = systems[0][0]
+    sites = placement_sites(n_agents, arena_diameter)
+    k_place, k_world, k_run = jax.random.split(jax.random.key(seed), 3)
+    place_keys = jax.random.split(k_place, n_seeds)
+    world_keys = jax.random.split(k_world, n_seeds)
+    init = jax.jit(
+        jax.vmap(lambda kp, kw: a.init_world(kw, spec, systems[0][1], random_placement(kp, sites, n_agents)))
+    )
+    worlds = init(place_keys, world_keys)
+    n_designs = len(designs)
+    worlds = jax.tree.map(lambda x: jnp.tile(x, (n_designs,) + (1,) * (x.ndim - 1)), worlds)
+    params = stack_trees([p for _, p in systems for _ in range(n_seeds)])
+    w = np.broadcast_to(np.asarray(weights, np.float32).reshape(-1, 2), (n_designs, 2))
+    w = jnp.asarray(np.repeat(w, n_seeds, axis=0))
+    keys = jax.random.split(k_run, n_designs * n_seeds)
+    stopped = jnp.full(len(entries) * n_seeds, stopped_mobility, jnp.float32)
+    return PhototaxisRun(worlds=worlds, params=params, weights=w, keys=keys, stopped_mobility=stopped,
+                         designs=tuple(d for d, _ in entries))  # fmt: skip
+
+
+def stopped_params(params: a.Params, drive: Array, stopped_mobility: Array) -> a.Params:
+    """Params whose robots with ``drive == 0`` have ``stopped_mobility`` times their
+    mobility: a Kilobot whose vibration motors are off has no stick-slip drive and is
+    held by static friction (1.0: the same as a moving robot)."""
+    mobility = params.bodies.mobility * jnp.where(drive > 0, 1.0, stopped_mobility)
+    return struct.replace(params, bodies=struct.replace(params.bodies, mobility=mobility))
+
+
+def _phototaxis_one(key, world, params, weights, stopped_mobility, n_records: int, record_every: int):
+    def inner(w, k):
+        light = a.light_intensity(params.light, w.position)
+        drive = perceptron_go(weights, light).astype(jnp.float32)
+        return a.step(k, struct.replace(w, drive=drive), stopped_params(params, drive, stopped_mobility)), None
+
+    def outer(w, k):
+        w, _ = jax.lax.scan(inner, w, jax.random.split(k, record_every))
+        return w, a.lit_fraction(params.light, w.position)
+
+    return jax.lax.scan(outer, world, jax.random.split(fast_key(key), n_records))
+
+
+@functools.partial(jax.jit, static_argnames=("n_records", "record_every"))
+def _advance(keys, worlds, params, weights, stopped_mobility, n_records: int, record_every: int):
+    one = functools.partial(_phototaxis_one, n_records=n_records, record_every=record_every)
+    return jax.vmap(one)(keys, worlds, params, weights, stopped_mobility)
+
+
+def run_phototaxis(
+    run: PhototaxisRun,
+    duration: float,
+    record_dt: float,
+    *,
+    chunk: float = 300.0,
+    stop: Callable[[np.ndarray], bool] | None = None,
+    max_wall_s: float = math.inf,
+    progress: Callable[[str], None] | None = None,
+):
+    """Advance every swarm of ``run`` for up to ``duration`` s, recording F every
+    ``record_dt`` s, in compiled chunks of ``chunk`` s (one executable). Stops early
+    when ``stop(F_so_far: [B, T])`` is True or after ``max_wall_s`` of wall time.
+
+    Returns ``(run, times: f32[T], lit: f32[B, T], info)``; info has the wall time,
+    compile time, agent-steps/s and the sticky overflow flags, which are checked:
+    an overflowing run raises, naming the capacity to rerun with."""
+    dt = float(run.params.dt[0])
+    record_every = max(1, int(round(record_dt / dt)))
+    n_records = max(1, int(round(chunk / (record_every * dt))))
+    chunk_s = n_records * record_every * dt
+    n_chunks = max(1, math.ceil(duration / chunk_s - 1e-4))
+    worlds, lit, t0 = run.worlds, [], time.perf_counter()
+    compile_s = None
+    for c in range(n_chunks):
+        keys = jax.vmap(lambda k: jax.random.fold_in(k, c))(run.keys)
+        tc = time.perf_counter()
+        worlds, f = _advance(keys, worlds, run.params, run.weights, run.stopped_mobility, n_records, record_every)
+        f = np.asarray(jax.block_until_ready(f))
+        if compile_s is None:
+            compile_s = time.perf_counter() - tc  # first call: compile + one chunk
+        lit.append(f)
+        so_far = np.concatenate(lit, axis=1)
+        if progress is not None:
+            progress(f"  t = {(c + 1) * chunk_s:7.0f} s  F = " + " ".join(f"{x:.2f}" for x in so_far[:, -1]))
+        if stop is not None and stop(so_far):
+            break
+        if time.perf_counter() - t0 > max_wall_s:
+            break
+    wall = time.perf_counter() - t0
+    lit = np.concatenate(lit, axis=1)
+    times = (np.arange(lit.shape[1]) + 1) * record_every * dt
+    overflow = np.asarray(worlds.overflow)
+    n_swarms, n_agents = worlds.position.shape[:2]
+    if overflow.any():
+        spec = worlds.spec
+        cap = a.required_capacity(spec.grid, np.asarray(worlds.position[int(np.argmax(overflow))]))
+        raise RuntimeError(
+            f"contact grid overflow in {int(overflow.sum())} swarm(s): rerun with capacity >= "
+            f"{max(cap, spec.grid.capacity + 2)}"
+        )
+    info = {
+        "wall_s": wall,
+        "first_chunk_s": compile_s,
+        "simulated_s": float(times[-1]),
+        "agent_steps_per_s": n_swarms * n_agents * len(times) * record_every / max(wall, 1e-9),
+        "overflow": bool(overflow.any()),
+    }
+    return struct.replace(run, worlds=worlds), times, lit, info
+
+
+def half_time(times: np.ndarray, lit: np.ndarray, level: float = 0.5) -> float:
+    """First time F reaches ``level`` (linear interpolation between records); NaN if never."""
+    above = np.flatnonzero(lit >= level)
+    if len(above) == 0:
+        return math.nan
+    i = above[0]
+    if i == 0:
+        return float(times[0])
+    t0, t1, f0, f1 = times[i - 1], times[i], lit[i - 1], lit[i]
+    return float(t0 + (level - f0) * (t1 - t0) / max(f1 - f0, 1e-9))
+
+
+def inner_share(position: np.ndarray, spot_radius: float) -> float:
+    """Share of the lit robots (centre in the spot) within half the spot radius: a
+    quarter of the spot's area, so 0.25 if the spot is filled evenly, 0 for a ring at
+    its perimeter (the hollow of Fig. 6E)."""
+    r = np.linalg.norm(position, axis=-1)
+    lit = r <= spot_radius
+    return float(np.sum(r <= spot_radius / 2) / max(np.sum(lit), 1))
+
+
+# -- the social-learning runner (experiments e, f) ------------------------------------------
+
+
+def learning_batch(seed: int, n: int, designs: Sequence[str], n_seeds: int, p) -> tuple:
+    """``len(designs) * n_seeds`` learning swarms (design-major; the same placements
+    and initial policies for every design), their params and keys, and (arena, spot).
+    ``p``: the social experiment's parameters (``SocialParams``)."""
+    arena, spot = scaled_arena(n, arena_diameter=p.arena_diameter, spot_diameter=p.spot_diameter)
+    system = {"dt": p.dt, "k_rep": p.k_rep, "capacity": p.capacity, "v0": p.v0, "rot_diffusion": p.rot_diffusion,
+              "tau_run": tau_run_for(p.persistence_s, p.rot_diffusion)}  # fmt: skip
+    systems = [phototaxis_system(n, d, arena_diameter=arena, spot_diameter=spot, **system) for d in designs]
+    spec = systems[0][0]
+    lspec = sl.make_learning_spec(
+        spec,
+        window=p.window,
+        sense_every=int(round(p.sense_dt / p.dt)),
+        communication_range=p.communication_range,
+        capacity=p.communication_capacity,
+        communication="dense" if n <= 192 else "grid",
+        inherit_reward=p.inherit_reward,
+        sensor_noise=p.sensor_noise,
+    )
+    sites = placement_sites(n, arena)
+
+    def init(key):
+        k_place, k_world, k_policy = jax.random.split(key, 3)
+        world = a.init_world(k_world, spec, systems[0][1], random_placement(k_place, sites, n))
+        return sl.init_swarm(k_policy, world, lspec)
+
+    k_init, k_run = jax.random.split(jax.random.key(seed))
+    swarms = jax.jit(jax.vmap(init))(jax.random.split(k_init, n_seeds))
+    swarms = jax.tree.map(lambda x: jnp.tile(x, (len(designs),) + (1,) * (x.ndim - 1)), swarms)
+    params = stack_trees([p_ for _, p_ in systems for _ in range(n_seeds)])
+    return swarms, params, jax.random.split(k_run, len(designs) * n_seeds), (arena, spot)
+
+
+def _learning_record(swarm: sl.LearningSwarm, params) -> dict:
+    return {
+        "lit": a.lit_fraction(params.light, swarm.world.position),
+        "correct": jnp.mean(sl.correct_policy(swarm.weights).astype(jnp.float32)),
+        "reward": jnp.mean(swarm.reward),
+        "adoptions": jnp.mean(swarm.adoptions.astype(jnp.float32)),
+    }
+
+
+def _learning_one(key, swarm, params, n_records: int, periods_per_record: int):
+    def inner(s, k):
+        return sl.learning_period(k, s, params), None
+
+    def outer(s, k):
+        s, _ = jax.lax.scan(inner, s, jax.random.split(k, periods_per_record))
+        return s, _learning_record(s, params)
+
+    return jax.lax.scan(outer, swarm, jax.random.split(fast_key(key), n_records))
+
+
+@functools.partial(jax.jit, static_argnames=("n_records", "periods_per_record"))
+def _advance_learning(keys, swarms, params, n_records: int, periods_per_record: int):
+    one = functools.partial(_learning_one, n_records=n_records, periods_per_record=periods_per_record)
+    return jax.vmap(one)(keys, swarms, params)
+
+
+def run_learning(swarms, params, keys, duration, record_dt, chunk, progress=None):
+    """Chunked compiled learning runs; returns (swarms, times, records {name: [B, T]}, info)."""
+    spec = swarms.spec
+    period = spec.sense_every * float(params.dt[0])
+    per_record = max(1, int(round(record_dt / period)))
+    n_records = max(1, int(round(chunk / (per_record * period))))
+    chunk_s = n_records * per_record * period
+    n_chunks = max(1, math.ceil(duration / chunk_s - 1e-4))
+    out, t0 = [], time.perf_counter()
+    for c in range(n_chunks):
+        ks = jax.vmap(lambda k: jax.random.fold_in(k, c))(keys)
+        swarms, rec = _advance_learning(ks, swarms, params, n_records, per_record)
+        rec = jax.device_get(rec)
+        out.append(rec)
+        if progress is not None:
+            progress(f"  t = {(c + 1) * chunk_s:7.0f} s  F = " + " ".join(f"{x:.2f}" for x in rec["lit"][:, -1])
+                     + "  correct = " + " ".join(f"{x:.2f}" for x in rec["correct"][:, -1]))  # fmt: skip
+    wall = time.perf_counter() - t0
+    records = {k: np.concatenate([o[k] for o in out], axis=1) for k in out[0]}
+    times = (np.arange(records["lit"].shape[1]) + 1) * per_record * period
+    n_swarms, n_agents = swarms.world.position.shape[:2]
+    overflow = np.asarray(swarms.world.overflow) | np.asarray(swarms.comm_overflow)
+    if overflow.any():
+        raise RuntimeError(
+            f"grid overflow in {int(overflow.sum())} learning swarm(s): raise capacity or communication_capacity"
+        )
+    info = {"wall_s": wall, "simulated_s": float(times[-1]),
+            "agent_steps_per_s": n_swarms * n_agents * times[-1] / float(params.dt[0]) / wall}  # fmt: skip
+    return swarms, times, records, info
+
+
+def table_marks(minutes: Sequence[float], times: np.ndarray, record_dt: float) -> list[float]:
+    """The table times (min) a run of record times ``times`` (s) reached (within half a record)."""
+    end = float(times[-1]) + 0.5 * record_dt
+    return [m for m in minutes if 60 * m <= end]
+
+
+def at_time(times: np.ndarray, t_s: float) -> int:
+    """Index of the record nearest ``t_s``."""
+    return int(np.argmin(np.abs(np.asarray(times) - t_s)))

@@ -1,0 +1,81 @@
+"""Studies, driven by the registry: every study's quick profile runs and writes a fidelity row
+for every claim; the verdict rule; the generated fidelity table."""
+
+import json
+import math
+
+import pytest
+
+from evojax_swarm import cli
+from evojax_swarm.studies import STUDIES
+from evojax_swarm.studies.base import Claim, Sample, interval95, verdict
+from evojax_swarm.studies.runner import fidelity_table
+
+BUILT = sorted(name for name, s in STUDIES.items() if s.run is not None)
+
+
+def test_the_registry_covers_every_seed():
+    seeds = {s.seed for s in STUDIES.values()}
+    assert seeds >= {"000", "001", "002", "003", "004"}, seeds
+    ids = [c.id for s in STUDIES.values() for c in s.claims]
+    assert len(ids) == len(set(ids))
+
+
+@pytest.mark.parametrize("name", BUILT)
+def test_quick_profile_runs_and_writes_every_claim(tmp_path, name):
+    study = STUDIES[name]
+    out = tmp_path / name
+    assert cli.main(["reproduce", name, "--profile", "quick", "--out", str(out), "--quiet"]) == 0
+    rows = [json.loads(x) for x in (out / "fidelity.jsonl").read_text().splitlines()]
+    assert [r["claim"] for r in rows] == [c.id for c in study.claims]
+    for r in rows:
+        assert r["profile"] == "quick" and r["device"].startswith("cpu") and r["versions"]["jax"]
+        assert r["verdict"] in ("reproduced", "partial", "not reproduced", "not run")
+        if r["ours"] is not None:
+            assert r["ours"]["n"] >= 1 and math.isfinite(r["ours"]["mean"])
+    # a study measures at least one claim from its quick run
+    assert any(r["ours"] is not None for r in rows)
+    assert "| claim |" in (out / "fidelity.md").read_text()
+    # measuring again from the files gives the same numbers
+    assert cli.main(["reproduce", name, "--measure-only", "--out", str(out), "--quiet"]) == 0
+    again = [json.loads(x) for x in (out / "fidelity.jsonl").read_text().splitlines()]
+    assert [r["ours"] for r in again] == [r["ours"] for r in rows]
+
+
+def test_verdict_rule():
+    c = Claim(id="x.a", statement="s", source="T1", quantity="q", paper=0.85, paper_range=(0.81, 0.91))
+    assert verdict(c, None) == "not run"
+    assert verdict(c, Sample([0.80, 0.82, 0.84])) == "reproduced"  # the interval overlaps 0.81-0.91
+    assert verdict(c, Sample([0.70, 0.71, 0.72])) == "partial"  # within one spread-width below
+    assert verdict(c, Sample([0.40, 0.41, 0.42])) == "not reproduced"
+    assert verdict(c, Sample([0.85])) == "partial"  # one value shows no spread
+    g = Claim(id="x.b", statement="s", source="F1", quantity="ratio", test="greater", threshold=1.0)
+    assert verdict(g, Sample([1.5, 1.6, 1.7])) == "reproduced"
+    assert verdict(g, Sample([0.5, 1.6, 1.7])) == "partial"  # the mean is beyond, the interval is not
+    assert verdict(g, Sample([0.5, 0.6, 0.7])) == "not reproduced"
+    mean, std, lo, hi = interval95([1.0, 2.0, 3.0])
+    assert mean == 2.0 and std == 1.0 and math.isclose(hi - mean, 4.303 / math.sqrt(3), rel_tol=1e-6)
+
+
+def test_fidelity_table_has_a_row_per_claim(tmp_path):
+    text, counts = fidelity_table(tmp_path)  # nothing committed here: every claim "not run"
+    n = sum(len(s.claims) for s in STUDIES.values())
+    assert counts["not run"] == n
+    assert text.count("\n| 0") == sum(1 for s in STUDIES.values() for _ in s.claims)
+
+
+def test_reproduce_bad_input_is_one_line_exit_2(tmp_path, capsys):
+    for args, needle in ([["no_such_study"], "no_such_study"], [[BUILT[0], "--profile", "nope"], "nope"],
+                         [[BUILT[0], "--resume", str(tmp_path / "none")], "none"]):
+        assert cli.main(["reproduce", *args, "--out", str(tmp_path / "o"), "--quiet"]) in (2,), args
+        err = capsys.readouterr().err.strip().splitlines()
+        assert needle in err[-1]
+
+
+def test_list_prints_every_study(capsys):
+    assert cli.main(["reproduce", "--list"]) == 0
+    out = capsys.readouterr().out
+    for name, study in STUDIES.items():
+        assert name in out
+        for claim in study.claims:
+            assert claim.id in out
