@@ -12,7 +12,8 @@ A scenario is a TOML file of data only. It may build on another::
     [profile.quick.task]
     n_steps = 10
 
-Merging: tables merge key by key, recursively; scalars and arrays replace. A child
+Merging: tables merge key by key, recursively; scalars and arrays replace; a table that
+names another ``name`` (another strategy, task or policy) replaces the parent's whole. A child
 inherits its parents' profiles (a child's ``[profile.X]`` merges onto the parent's
 ``[profile.X]``); the chosen profile is merged onto the resolved scenario last, then
 the ``--set`` overrides. The result holds no ``extends`` and no ``profile`` tables:
@@ -126,10 +127,15 @@ def _check_depth(tree: Any, where: str, depth: int = 0) -> None:
 
 
 def merge(base: dict, child: dict) -> dict:
-    """``child`` over ``base``: tables merge recursively, everything else replaces."""
+    """``child`` over ``base``: tables merge recursively, everything else replaces.
+
+    A table that names another ``name`` than the parent's (``[strategy] name = "openai_es"``
+    over a GA) replaces it whole: another strategy, task or policy has other keys.
+    """
     out = copy.deepcopy(base)
     for key, value in child.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
+        parent = out.get(key)
+        if isinstance(value, dict) and isinstance(parent, dict) and value.get("name", parent.get("name")) == parent.get("name"):
             out[key] = merge(out[key], value)
         else:
             out[key] = copy.deepcopy(value)

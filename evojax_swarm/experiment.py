@@ -69,6 +69,7 @@ import numpy as np
 from evojax_swarm import config as config_lib
 from evojax_swarm.config import DEFAULT_SCENARIO, ConfigError, apply_overrides
 from evojax_swarm.io import checkpoint, metrics as metrics_io, plots
+from evojax_swarm.io.pictures import draw_best
 from evojax_swarm.policies import POLICIES, Policy
 from evojax_swarm.strategies import STRATEGIES
 from evojax_swarm.tasks import TASKS, post_evaluate
@@ -323,12 +324,10 @@ def _build_one(raw: dict, devices=None) -> Experiment:
     vals = _check_keys("strategy", strat_vals, {**structure, **params})
     strategy = _construct("strategy", cls, {"dim": task.dim, **{k: v for k, v in vals.items() if k in structure}})
     sparams = _construct("strategy", cls.Params, {k: v for k, v in vals.items() if k in params})
-    check = getattr(strategy, "check_params", None)
-    if check is not None:
-        try:
-            check(sparams)
-        except ValueError as e:
-            raise ConfigError(f"[strategy] {e}") from None
+    try:
+        strategy.check_params(sparams)
+    except ValueError as e:
+        raise ConfigError(f"[strategy] {e}") from None
 
     tvals = raw.get("trainer", {})
     if not isinstance(tvals, dict):
@@ -567,9 +566,9 @@ def run(
     if draw:  # the best controller at work, for tasks that can draw themselves
         i_best = int(np.argmax(best_fitness)) if n_rep > 1 else None
         best = theta if i_best is None else theta[i_best]
-        render = getattr(exp.task, "render_best", None)
-        if render is not None:
-            summary["pictures"] = [str(p) for p in render(out_dir, jnp.asarray(best), jax.random.key(cfg["seed"]))]
+        pictures = draw_best(exp.task, out_dir, jnp.asarray(best), jax.random.key(cfg["seed"]))
+        if pictures:
+            summary["pictures"] = [str(p) for p in pictures]
     return summary
 
 

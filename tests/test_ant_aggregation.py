@@ -276,7 +276,9 @@ def test_fitness_variant_scenarios(scenario):
         assert exp.stages == []
     if scenario == "ant_aggregation_wide":  # the blind control of "mates"
         assert task == build(load_scenario("ant_aggregation_mates", overrides=["task.mate_sensor=false"])).task
-    # the CI-sized profile and the paper's budget (Table 3) build for every ant scenario
+    if scenario not in ("ant_aggregation", *staged):
+        return  # the others inherit the profiles unchanged
+    # the CI-sized profile and the paper's budget (Table 3); a staged file moves its stage into the quick run
     quick = build(load_scenario(scenario, profile="quick"))
     assert (quick.config["generations"], quick.task.n_steps, quick.strategy.n_pairs) == (2, 10, 2)
     assert quick.task.fitness == fitness and all(u < 2 for u, _ in quick.stages)

@@ -31,6 +31,8 @@ from typing import Any, Sequence
 import mujoco
 import numpy as np
 
+from evojax_swarm.physics.active2d.walls import Shapes
+
 __all__ = ["Recording", "from_frames", "plot_trajectories", "write_html_replay", "recording_html", "replay_payload"]
 
 #: turret radius when the model has no geom named ``turret{i}`` (the s-bot's 11.6 cm diameter)
@@ -157,7 +159,7 @@ def _hole_rectangles(holes) -> list[tuple[np.ndarray, np.ndarray, float]]:
     """
     if holes is None:
         return []
-    if hasattr(holes, "box_centre"):
+    if isinstance(holes, Shapes):
         return [
             (np.asarray(c), np.asarray(h), float(a))
             for c, h, a in zip(np.asarray(holes.box_centre), np.asarray(holes.box_half), np.asarray(holes.box_angle))

@@ -99,6 +99,9 @@ class Strategy:
         """The strategy's reported best: (theta f32[dim], its fitness estimate)."""
         return state.best_theta, state.best_fitness
 
+    def check_params(self, params: Any) -> None:
+        """Raise ValueError (one line, naming the field) for impossible tunable numbers."""
+
     def center(self, state: Any) -> Array | None:
         """The search distribution's centre, f32[dim], for strategies that have one (else None)."""
         return None

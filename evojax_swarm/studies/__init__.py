@@ -12,7 +12,18 @@ import importlib
 from evojax_swarm.studies.base import STUDIES, Claim, Profile, Sample, Study, StudyContext, register_study
 
 #: the study modules; each registers its studies on import
-MODULES = ()
+MODULES = (
+    "coordinated_motion",
+    "hole_avoidance",
+    "khepera_noise_study",
+    "morphobots_evolved",
+    "morphobots_phototaxis",
+    "morphobots_scaling",
+    "morphobots_social",
+    "morphobots_transport",
+    "morphobots_wall",
+    "noisy_rosenbrock",
+)
 
 for _module in MODULES:
     importlib.import_module(f"evojax_swarm.studies.{_module}")

@@ -15,6 +15,7 @@ contract of :mod:`evojax_swarm.tasks.base` come from here::
         def init_score(self, world): ...                 -> score pytree
         def score(self, score, world, new_world, actions): ... -> score (once per step)
         def finalize(self, score, world): ...            -> (f32[team_size], {name: f32[team_size]})
+        def record(self, key, theta): ...                -> {name: np.ndarray} for pictures (optional)
 
 Episodes have a fixed length; a task that ends early (a robot falls) keeps an
 ``alive`` flag in its world and stops scoring when it drops: a masked scan, never

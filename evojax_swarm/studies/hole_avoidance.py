@@ -1,0 +1,123 @@
+"""Study of seed 002: Trianni, Nolfi & Dorigo 2006, "Hole avoidance: experiments in
+coordinated motion on rough terrain" (§2-3, Fig. 2a, Table 1).
+
+evolution (§2)
+    ``scenarios/hole_avoidance.toml`` through the one run loop (``evolution/``): the
+    paper's GA (mu = 100 genotypes, the lambda = 20 best x 5 offspring, 8-bit weights in
+    [-10, 10], bit flips with probability 2/L, no elitism), M = 5 epochs of T_e1 = 150 +
+    T_e2 = 200 cycles, F_e = (F_e1 + F_e2) / 2, 100 generations, 4 s-bots rigidly linked
+    in a line in the 3 m arena with four 60 cm holes; 10 replications ("We replicated
+    the evolutionary experiment 10 times") run together.
+post-evaluation (§3, Table 1)
+    "the best individuals of the last generation of each replication", "averaged over
+    100 epochs": the scenario's ``[post]`` (episodes = 100, genome = "best") into
+    ``evolution/post.jsonl``; the GA keeps each run's best-ever genome; epochs from the
+    seed + 1, never seen in evolution, the same for every genome. ``posteval.{md,png}``
+    show them beside Table 1's range.
+
+Claims: Table 1's ten means (their range, and the best one), Fig. 2a's "the average
+fitness value of the best individuals reaches the 80% of the theoretical maximum" (the
+best of the last generation, over its 5 epochs), and §3's over-estimation ("the average
+performance of every controller is lower than the average value achieved at the last
+generation", as the ratio of a genome's 100-epoch mean to its 5-epoch fitness in
+evolution < 1). The generalization tests of §4 (star formation, obstacles, flexible
+links) are pictures without numbers and are not claims here. What the paper leaves
+unstated and the task assumes (what a fall is, which zones count as visited, the
+ground sensors' noise, the wheel speed on our wheel radius) is listed in
+:mod:`evojax_swarm.tasks.hole_avoidance`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from evojax_swarm.studies.base import Claim, Profile, Sample, Study, StudyContext, register_study
+from evojax_swarm.studies.runner import run_scenario
+from evojax_swarm.studies.swarmbot_common import EVOLUTION, read_last_generation, read_post, write_posteval_table
+
+__all__ = ["STUDY", "CLAIMS", "TABLE_1", "run", "measure"]
+
+SCENARIO = "hole_avoidance"
+
+#: Table 1: "Mean performance of the best individuals for each replication of the experiment,
+#: averaged over 100 epochs" (replications 1-10; the best, 7, in bold)
+TABLE_1 = (0.6640, 0.6541, 0.6502, 0.6079, 0.5835, 0.6376, 0.6866, 0.6397, 0.6640, 0.6458)
+
+CLAIMS: tuple[Claim, ...] = (
+    Claim(id="002.table1_posteval", source="Table 1",
+          statement="the best individual of each of the 10 replications, post-evaluated over 100 epochs: means "
+                    "0.5835-0.6866 (their mean 0.6433)",
+          quantity="mean F_e over 100 epochs, per replication's best genome",
+          paper=round(float(np.mean(TABLE_1)), 4), paper_range=(min(TABLE_1), max(TABLE_1))),
+    Claim(id="002.table1_best", source="Table 1",
+          statement="the best evolved individual (replication 7): 0.6866 over 100 epochs",
+          quantity="F_e per epoch of the post-evaluated genome with the best mean, 100 epochs",
+          paper=max(TABLE_1)),
+    Claim(id="002.fig2a_best_fitness", source="§3, Fig. 2a",
+          statement="the average fitness value of the best individuals reaches the 80% of the theoretical maximum",
+          quantity="fitness of the best genome of the last generation (its 5 epochs; maximum 1), per replication",
+          paper=0.8),
+    Claim(id="002.posteval_below_evolution", source="§3",
+          statement="the average performance of every controller is lower than the average value achieved at the "
+                    "last generation (5 epochs over-estimate the best individual's fitness)",
+          quantity="post-evaluated mean over the same genome's fitness in evolution, per replication",
+          test="less", threshold=1.0),
+)  # fmt: skip
+
+
+def run(ctx: StudyContext) -> None:
+    out = ctx.out_dir
+    run_scenario(ctx, SCENARIO, sub=EVOLUTION)
+    post = read_post(out)
+    if post is None:
+        return
+    write_posteval_table(out, post, CLAIMS[0].spread, "10 controllers, Table 1", SCENARIO)
+    best = int(np.argmax(post.means))
+    np.save(out / "best_controller.npy", np.atleast_2d(np.load(out / EVOLUTION / "post_genome.npy"))[best])
+    ctx.progress(f"post-evaluation: the best controller is replication {best} ({post.means[best]:.3f})")
+
+
+def measure(out_dir: Path) -> dict[str, Sample]:
+    """The claims from ``evolution/post.jsonl`` and ``evolution/metrics.jsonl`` (or a
+    committed run's ``posteval.jsonl``, ``posteval_fitness.npy`` and ``evolution.jsonl``)."""
+    out_dir = Path(out_dir)
+    samples: dict[str, Sample] = {}
+    post = read_post(out_dir)
+    if post is not None:
+        samples["002.table1_posteval"] = Sample(post.means, "replications", note=f"{post.n_trials} epochs each")
+        best = int(np.argmax(post.means))
+        if post.trials is not None:
+            samples["002.table1_best"] = Sample(post.trials[best], "epochs", note=f"replication {best}")
+        if post.during_evolution is not None:
+            samples["002.posteval_below_evolution"] = Sample(post.means / post.during_evolution, "replications")
+    last = read_last_generation(out_dir)
+    if "fitness_best" in last:
+        gen = int(np.max(last["generation"]))
+        samples["002.fig2a_best_fitness"] = Sample(last["fitness_best"], "replications", note=f"generation {gen}")
+    return samples
+
+
+STUDY = register_study(Study(
+    name="hole_avoidance",
+    seed="002",
+    title="Hole avoidance by a swarm-bot of four linked s-bots: evolution and post-evaluation (Table 1)",
+    paper="Trianni, Nolfi & Dorigo 2006",
+    claims=CLAIMS,
+    scenarios=(SCENARIO,),
+    replications="10 evolutions (paper, default: the paper's \"replicated ... 10 times\"); 2 (quick)",
+    post_evaluation="each replication's best-ever genome over 100 fresh epochs ([post] of the scenario, epochs "
+                    "from seed + 1)",
+    outputs=("evolution/ (a run directory of the one run loop)", "posteval.md", "posteval.png",
+             "best_controller.npy"),
+    profiles={
+        "quick": Profile("CI-sized: 2 replications x 2 generations of 2 + 2-cycle epochs (one physics step a "
+                         "cycle), 2 post-evaluation epochs; its cost is the MJX compiles", replications=2),
+        "default": Profile("the paper's protocol: 10 replications x 100 generations, 100 post-evaluation epochs "
+                           "(a GPU)", replications=10),
+        "paper": Profile("the paper's protocol, as default", replications=10),
+    },
+    run=run,
+    measure=measure,
+))  # fmt: skip
