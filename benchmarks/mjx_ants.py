@@ -13,18 +13,19 @@ times the previous default):
 - ``engine = "c_rollout"``: ``mujoco.rollout`` over all cores at each batch size.
 
 ``reproduce`` runs OpenAI-ES on each ``--variants`` scenario (``SCENARIOS``, each a
-``scenarios/ant_aggregation*.toml``; the task's ``fitness`` key names the fitness function,
-:data:`evojax_swarm.tasks.ant_aggregation.ANT_FITNESS`): ``paper``, eq. 6
+``scenarios/ant_aggregation*.toml``; the task's ``fitness`` key names the fitness
+function, :data:`evojax_swarm.tasks.ant_aggregation.ANT_FITNESS`): ``paper``, eq. 6
 (``fitness = "eq6"``); ours: ``cohesion`` (``_variant.toml``), ``formation``,
 ``formation_cap`` (its gate capped at 1) and ``formation_net`` (J gated too), and
-``staged``: eq. 6 for ``--stage-generations`` generations, then ``formation_cap`` from the
-same ES state (``_staged.toml``); ``rendezvous``, a shared waypoint 10 m ahead with
-eq. 5's kernel widened (``fitness = "wide"``), its control ``rendezvous_eq6`` under eq. 6,
-and ``staged_rendezvous``: ``formation_net`` first, then ``rendezvous``
-(``_staged_rendezvous.toml``); ``mates``, each ant also sensing the range and bearing of
-its mates' centroid, under eq. 6 with the widened kernel, and its blind control ``wide``;
-all eleven by default) for ``--generations`` generations and ``--replications`` vmapped
-replications, post-evaluates every replication's best genome over 3 episodes
+``staged``: eq. 6 for ``--stage-generations`` generations, then ``formation_cap`` from
+the same ES state (``STAGES``; ``_staged.toml`` for the run loop); ``rendezvous``, a
+shared waypoint 10 m ahead with eq. 5's kernel widened (``fitness = "wide"``), its
+control ``rendezvous_eq6`` under eq. 6, and ``staged_rendezvous``: ``formation_net``
+first, then ``rendezvous`` (likewise, ``_staged_rendezvous.toml``); ``mates``, each ant
+also sensing the range and bearing of its mates' centroid, under eq. 6 with the widened
+kernel, and its blind control ``wide``; all eleven by default) for ``--generations``
+generations and ``--replications`` vmapped replications, post-evaluates every
+replication's best genome over 3 episodes
 (``--post-genome center``: its ES centre), and writes into ``--out``:
 ``generations_<variant>.jsonl`` (one line per generation and replication, every
 fitness component, appended after each chunk), ``post_<variant>.jsonl``, ``components_<variant>.png`` (Fig. 3) and

@@ -239,6 +239,11 @@ def test_named_fitness_reproduces_the_flags_bit_for_bit(old, new, differ, f_befo
         np.testing.assert_array_equal(np.asarray(v), np.asarray(expected[k], np.float32), err_msg=k)
 
 
+def test_the_before_after_table_covers_both_registries():
+    assert {new["fitness"] for _, new, _, _ in BEFORE} == set(ANT_FITNESS)
+    assert {new.get("progress", "displacement") for _, new, _, _ in BEFORE} == set(ANT_PROGRESS)
+
+
 # scenario -> (fitness, gate_max, mate sensor, waypoint 10 m ahead with progress towards it)
 ANT_SCENARIOS = {
     "ant_aggregation": ("eq6", math.inf, False, False),

@@ -1,7 +1,7 @@
-"""Morphobot phototaxis task, social learning and experiments (Ben Zion et al. 2023, Figs. 5-7)."""
+"""Morphobot phototaxis task and social learning (Ben Zion et al. 2023, Figs. 6-7); the
+experiments are studies (tests/test_morphobots_studies.py)."""
 
 import json
-import math
 
 import jax
 import jax.numpy as jnp
@@ -184,60 +184,7 @@ def test_learning_period_runs_vmapped_and_jitted():
     assert step._cache_size() == 1
 
 
-# -- experiments ----------------------------------------------------------------------------
-
-
-def test_phototaxis_experiment_quick_writes_table_and_plot(tmp_path):
-    from evojax_swarm.experiments import get
-
-    result = get("phototaxis").run(tmp_path, "quick", ["duration=20.0", "chunk=20.0", "table_minutes=[0.25]"],
-                                   progress=lambda s: None)  # fmt: skip
-    paths = result["paths"]
-    table = open(paths["table"]).read()
-    assert "paper" in table and "fronters" in table
-    rec = [json.loads(line) for line in open(paths["jsonl"])]
-    assert rec[0]["t_min"] == 0.25 and 0 <= rec[0]["tau_P 18 s"]["F"]["fronter"] <= 1
-    assert open(paths["png"], "rb").read(4) == b"\x89PNG"
-    assert result["lit"].shape[:3] == (2, 2, 1)  # run-and-tumbles x designs x seeds
-
-
-def test_scaling_run_in_pieces_keeps_earlier_sizes_with_the_same_physics(tmp_path):
-    from evojax_swarm.experiments import get
-
-    run = get("scaling").run
-    quiet = lambda s: None  # noqa: E731
-    small = ["seeds=1", "base_duration=8.0", "chunk=8.0", "record_dt=1.0"]
-    first = run(tmp_path, "quick", [*small, "sizes=[16]"], progress=quiet)["records"]
-    second = run(tmp_path, "quick", [*small, "sizes=[32]", "keep=true"], progress=quiet)["records"]
-    assert sorted(r["n_agents"] for r in second) == [16, 16, 32, 32]
-    kept = [r for r in second if r["n_agents"] == 16]
-    for old, new in zip(first, kept):
-        assert (old["n_agents"], old["design"]) == (new["n_agents"], new["design"])
-        np.testing.assert_allclose(new["curve_F_mean"], old["curve_F_mean"], rtol=1e-6)
-    table = open(tmp_path / "morphobots_scaling_quick.md").read()
-    assert "| 16 |" in table and "| 32 |" in table
-    # other physics: the earlier size is not mixed in
-    third = run(tmp_path, "quick", [*small, "sizes=[32]", "keep=true", "v0=0.04"], progress=quiet)["records"]
-    assert sorted(r["n_agents"] for r in third) == [32, 32]
-
-
-def test_parameter_files_load_in_every_profile():
-    from evojax_swarm.experiments import EXPERIMENTS, common
-
-    for name in EXPERIMENTS:
-        for profile in common.PROFILES:
-            cfg = common.load_params(name, profile)
-            assert cfg["paper"], name
-    with pytest.raises(KeyError, match="unknown key"):
-        common.load_params("wall", "default", ["no_such_key=1"])
-
-
-def test_half_time_interpolates_and_censors():
-    from evojax_swarm.experiments.common import half_time
-
-    t = np.array([10.0, 20.0, 30.0])
-    assert half_time(t, np.array([0.2, 0.4, 0.6])) == pytest.approx(25.0)
-    assert math.isnan(half_time(t, np.array([0.1, 0.2, 0.3])))
+# -- the active2d scaling benchmark ---------------------------------------------------------
 
 
 def test_scaling_benchmark_goals_from_measurements():

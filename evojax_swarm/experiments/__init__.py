@@ -10,14 +10,7 @@ Their parameters are ``scenarios/morphobots/<name>.toml``. The command line is
 import importlib
 
 #: experiment name -> module (imported on demand: each pulls in its own pieces)
-EXPERIMENTS = {
-    "wall": "evojax_swarm.experiments.wall",
-    "transport": "evojax_swarm.experiments.transport",
-    "phototaxis": "evojax_swarm.experiments.phototaxis",
-    "scaling": "evojax_swarm.experiments.scaling",
-    "social": "evojax_swarm.experiments.social",
-    "evolved": "evojax_swarm.experiments.evolved",
-}
+EXPERIMENTS = {}
 
 __all__ = ["EXPERIMENTS", "get"]
 

@@ -15,7 +15,11 @@ from evojax_swarm.studies.base import STUDIES, Claim, Profile, Sample, Study, St
 MODULES = (
     "coordinated_motion",
     "hole_avoidance",
+    "homing",
+    "khepera_aggregation",
+    "khepera_group_size",
     "khepera_noise_study",
+    "khepera_obstacle_avoidance",
     "morphobots_evolved",
     "morphobots_phototaxis",
     "morphobots_scaling",

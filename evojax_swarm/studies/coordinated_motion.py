@@ -49,7 +49,9 @@ simulation confirms the trend), tested against our simulated s-bots' as printed,
 qualitative statement ("a higher number of assembled s-bots take longer to coordinate")
 as a ratio > 1. Assumed parameters (the paper gives none): the semi-rigid pivot range
 (:data:`evojax_swarm.physics.mjx.formations.SEMIRIGID_PIVOT_DEG`, mapped by the sweep),
-and the object's mass and friction (:mod:`evojax_swarm.physics.mjx.formations`).
+and the object's mass and friction (:mod:`evojax_swarm.physics.mjx.formations`). The
+pivot range was chosen, before this study, to give Table IV's 4% drop from the rigid
+line: that claim is therefore no independent test, and its fidelity row says so.
 """
 
 from __future__ import annotations
@@ -180,6 +182,11 @@ _MEASURED: tuple[tuple[Claim, str, str | None], ...] = (
            test="greater", threshold=1.0), "slower", "star 8"),  # fmt: skip
 )
 CLAIMS: tuple[Claim, ...] = tuple(c for c, _, _ in _MEASURED)
+#: what a reader of a verdict must know
+_NOTES = {
+    "001.tableIV_semirigid": "pivot range (unstated) chosen to match this table's 4% drop from rigid: not an "
+                             "independent test; semirigid_sweep.jsonl maps it",
+}
 
 
 # -- measures of one trial ------------------------------------------------------------------
@@ -338,6 +345,7 @@ def generalize(out_dir: Path, base_task, theta: np.ndarray, conditions: dict[str
 def _write_generalization_table(out_dir: Path, records: list[dict], paths: dict, n_trials: int, n_steps: int):
     rows = []
     for r in records:
+        r = {k: math.nan if v is None else v for k, v in r.items()}  # JSON keeps NaN as null
         dist, roteq = _paper_row(r["condition"], "distance"), _paper_row(r["condition"], "rot_eq")
         conv = _paper_row(r["condition"], "convergence")
         rows.append([r["condition"], dist.source.split(",")[0].removeprefix("Table ") if dist else "–",
@@ -473,9 +481,18 @@ def best_controller(out_dir: Path) -> tuple[np.ndarray, int]:
     return genomes[best], best
 
 
+def _split_overrides(ctx: StudyContext) -> tuple[StudyContext, StudyContext]:
+    """The study's ``--set`` overrides for the evolution's scenario, and ``experiment.*`` for the
+    generalization's parameter file."""
+    mine = tuple(o for o in ctx.overrides if o.strip().startswith("experiment."))
+    rest = tuple(o for o in ctx.overrides if o not in mine)
+    return dataclasses.replace(ctx, overrides=rest), dataclasses.replace(ctx, overrides=mine, replications=None)
+
+
 def run(ctx: StudyContext) -> None:
     out = ctx.out_dir
-    run_scenario(ctx, SCENARIO, sub=EVOLUTION)
+    evolution_ctx, generalization_ctx = _split_overrides(ctx)
+    run_scenario(evolution_ctx, SCENARIO, sub=EVOLUTION)
     post = read_post(out)
     if post is not None:
         lo, hi = CLAIMS[0].spread
@@ -483,11 +500,12 @@ def run(ctx: StudyContext) -> None:
     theta, best = best_controller(out)
     np.save(out / "best_controller.npy", theta)
     ctx.progress(f"post-evaluation: the best controller is replication {best} ({post.means[best]:.3f})")
-    params = load_study_scenario(ctx, GENERALIZATION)["experiment"]
-    base = experiment_lib.build(load_study_scenario(ctx, SCENARIO)).task
+    params = load_study_scenario(generalization_ctx, GENERALIZATION)["experiment"]
+    base = experiment_lib.build(load_study_scenario(evolution_ctx, SCENARIO)).task
     sizes = {"n_trials": params["n_trials"], "n_steps": params["n_steps"], "seed": params["trial_seed"]}
-    generalize(out, base, theta, params["conditions"], list(params["run"]), progress=ctx.progress,
-               resume=ctx.resume, **sizes)  # fmt: skip
+    if params["run"]:
+        generalize(out, base, theta, params["conditions"], list(params["run"]), progress=ctx.progress,
+                   resume=ctx.resume, **sizes)  # fmt: skip
     sweep = params["semirigid_sweep"]
     if sweep["pivot_ranges"]:
         semirigid_sweep(out, base, theta, params["conditions"][sweep["condition"]], list(sweep["pivot_ranges"]),
@@ -505,6 +523,39 @@ def _convergence_times(trials: list[dict]) -> np.ndarray:
     return np.array([math.nan if r["convergence_s"] is None else r["convergence_s"] for r in trials], np.float64)
 
 
+def _measure_one(kind: str, trials: list[dict], by_condition: dict[str, list[dict]]) -> Sample | None:
+    """One claim's sample from its condition's trials (None: nothing to measure)."""
+    n = len(trials)
+    conv = _convergence_times(trials)
+    converged = conv[np.isfinite(conv)]
+    if kind == "distance":
+        return Sample([r["distance_cm"] for r in trials], "trials")
+    if kind == "rot_eq":
+        n_eq = sum(bool(r["rotational_equilibrium"]) for r in trials)
+        return Sample([float(r["rotational_equilibrium"]) for r in trials], "trials", note=f"{n_eq} of {n}")
+    if kind == "not_converged":
+        return Sample((~np.isfinite(conv)).astype(float), "trials", note=f"{n - converged.size} of {n} not converged")
+    if kind == "convergence":
+        if not converged.size:
+            return None
+        return Sample(converged, "trials", note=f"{n - converged.size} of {n} never converged, left out")
+    if kind == "inversion_cost":
+        free = by_condition.get("line 4, no limit")
+        if not free or len(free) != n:
+            return None
+        d_limit = np.array([r["distance_cm"] for r in trials])
+        d_free = np.array([r["distance_cm"] for r in free])
+        return Sample((d_free - d_limit) / d_free.mean(), "trials",
+                      note=f"{d_limit.mean():.1f} cm with the limit, {d_free.mean():.1f} without")  # fmt: skip
+    if kind == "slower":
+        ref = _convergence_times(by_condition.get("line 4", []))
+        if not converged.size or not np.isfinite(ref).any():
+            return None
+        ref_mean = float(np.mean(ref[np.isfinite(ref)]))
+        return Sample(converged / ref_mean, "trials", note=f"line 4: {ref_mean:.2f} s; converged trials only")
+    raise ValueError(f"unknown measure {kind!r}")
+
+
 def measure(out_dir: Path) -> dict[str, Sample]:
     """The claims from ``evolution/post.jsonl`` (or a committed ``posteval.jsonl``) and
     ``generalization_trials.jsonl``; a claim whose files are missing is left out."""
@@ -514,44 +565,13 @@ def measure(out_dir: Path) -> dict[str, Sample]:
     by_condition = _trials_by_condition(out_dir)
     for claim, kind, condition in _MEASURED:
         if kind == "posteval":
-            if post is not None:
-                samples[claim.id] = Sample(post.means, "replications", note=f"{post.n_trials} trials each")
-            continue
-        trials = by_condition.get(condition)
-        if not trials:
-            continue
-        n = len(trials)
-        if kind == "distance":
-            samples[claim.id] = Sample([r["distance_cm"] for r in trials], "trials")
-        elif kind == "rot_eq":
-            samples[claim.id] = Sample([float(r["rotational_equilibrium"]) for r in trials], "trials",
-                                       note=f"{sum(r['rotational_equilibrium'] for r in trials)} of {n}")  # fmt: skip
-        elif kind == "not_converged":
-            conv = _convergence_times(trials)
-            samples[claim.id] = Sample((~np.isfinite(conv)).astype(float), "trials",
-                                       note=f"{int(np.sum(~np.isfinite(conv)))} of {n} not converged")  # fmt: skip
-        elif kind == "convergence":
-            conv = _convergence_times(trials)
-            samples[claim.id] = Sample(conv[np.isfinite(conv)], "trials",
-                                       note=f"{int(np.sum(~np.isfinite(conv)))} of {n} never converged, left out")  # fmt: skip
-        elif kind == "inversion_cost":
-            free = by_condition.get("line 4, no limit")
-            if not free or len(free) != n:
-                continue
-            d_limit = np.array([r["distance_cm"] for r in trials])
-            d_free = np.array([r["distance_cm"] for r in free])
-            samples[claim.id] = Sample((d_free - d_limit) / d_free.mean(), "trials",
-                                       note=f"{d_limit.mean():.1f} cm with the limit, {d_free.mean():.1f} without")  # fmt: skip
-        elif kind == "slower":
-            line4 = by_condition.get("line 4")
-            if not line4:
-                continue
-            conv, ref = _convergence_times(trials), _convergence_times(line4)
-            if not np.isfinite(ref).any():
-                continue
-            ref_mean = float(np.nanmean(ref))
-            samples[claim.id] = Sample(conv[np.isfinite(conv)] / ref_mean, "trials",
-                                       note=f"line 4: {ref_mean:.2f} s; converged trials only")  # fmt: skip
+            sample = Sample(post.means, "replications", note=f"{post.n_trials} trials each") if post else None
+        else:
+            trials = by_condition.get(condition)
+            sample = _measure_one(kind, trials, by_condition) if trials else None
+        if sample is not None:
+            note = "; ".join(x for x in (sample.note, _NOTES.get(claim.id, "")) if x)
+            samples[claim.id] = Sample(sample.values, sample.unit_of_n, note=note)
     return samples
 
 

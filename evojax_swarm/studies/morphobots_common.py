@@ -163,7 +163,8 @@ def experiment_params(table: dict, params_cls: type, where: str):
 def read_experiment(ctx: StudyContext, name: str, params_cls: type) -> tuple[Any, int, dict]:
     """``scenarios/morphobots/<name>.toml`` under the study's profile (and the user's
     ``--set experiment.KEY=VALUE``): ``(params, seed, resolved scenario)``."""
-    raw = load_study_scenario(ctx, f"morphobots/{name}")
+    # replications are a training run's (vmapped evolutions); these experiments count seeds instead
+    raw = load_study_scenario(dataclasses.replace(ctx, replications=None), f"morphobots/{name}")
     where = f"scenario morphobots/{name}"
     for key in raw:
         if key not in TOP_LEVEL:

@@ -17,6 +17,10 @@ Each best genome is then run for ``duration`` on fresh placements beside the cal
 policy of Fig. 6 (stop where P > 0.5) and a social-learning swarm of experiment e
 (random byte weights, learned online), all with robots of the trained design.
 
+``--set experiment.KEY=VALUE`` (and ``seed``) set the post-evaluation's parameters
+(``scenarios/morphobots/evolved.toml``); every other ``--set`` goes to both training
+scenarios (e.g. ``generations=20``), as does ``--replications``.
+
 Assumed: the training budgets of the two scenario files; the social-learning keys of
 ``scenarios/morphobots/social.toml`` (repeated in ``evolved.toml``); the run-and-tumble
 of the trained task for the calibrated and evolved swarms.
@@ -89,14 +93,25 @@ def _trained(run_dir) -> dict:
             "tau_run": task["tau_run"]}  # fmt: skip
 
 
+def _split_overrides(ctx: StudyContext) -> tuple[StudyContext, StudyContext]:
+    """``--set`` items for the post-evaluation (``experiment.KEY``, ``seed``) and for the two
+    training scenarios (everything else)."""
+    def ours(item: str) -> bool:
+        return item.split("=", 1)[0].strip().split(".")[0] in ("experiment", "seed")
+
+    return (dataclasses.replace(ctx, overrides=tuple(o for o in ctx.overrides if ours(o))),
+            dataclasses.replace(ctx, overrides=tuple(o for o in ctx.overrides if not ours(o))))  # fmt: skip
+
+
 def run(ctx: StudyContext) -> dict:
-    p, seed, _ = mc.read_experiment(ctx, "evolved", EvolvedParams)
+    post_ctx, train_ctx = _split_overrides(ctx)
+    p, seed, _ = mc.read_experiment(post_ctx, "evolved", EvolvedParams)
     if ctx.resume and mc.results_path(ctx.out_dir, STEM) is not None:
         ctx.progress(f"{STEM}: results present, kept")
         return {}
     runs = {}
     for label, (scenario, sub) in TRAINING.items():
-        runs[label] = _trained(run_scenario(ctx, scenario, sub=sub))
+        runs[label] = _trained(run_scenario(train_ctx, scenario, sub=sub))
     design = runs["GA"]["design"]
     controllers = {"calibrated": np.asarray(mc.CALIBRATED_WEIGHTS, np.float32)}
     controllers.update({k: v["theta"] for k, v in runs.items()})

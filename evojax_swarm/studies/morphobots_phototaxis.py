@@ -190,7 +190,7 @@ def _equal_until(times, lit, tol: float = 0.05) -> str:
 
 CLAIMS = (
     Claim("003.fig6f_early_equal", "at early times (~30 tau_p ~ 10 min) both designs show equal performance",
-          "Fig. 6F", "|F fronters - F aligners| at 10 min, per placement (tau_P 18 s; 'equal': below 0.05, "
+          "Fig. 6F", "abs(F fronters - F aligners) at 10 min, per placement (tau_P 18 s; 'equal': below 0.05, "
           "our tolerance)", test="less", threshold=0.05),
     Claim("003.fig6f_fronters_ahead", "at later times, fronters outperform aligners", "Fig. 6F",
           "F fronters - F aligners at the end of the run (40 min in the default profile), per placement "

@@ -305,12 +305,6 @@ def sensitivity(ctx: StudyContext, p: ScalingParams, seed: int) -> dict:
     """One row per entry of ``p.sweep`` in ``morphobots_scaling_sensitivity.jsonl``: T_1/2
     of both designs at one size with the entry's keys set (kappa through ``kappa_factor``).
     With ``ctx.resume`` the labels already in the file are kept."""
-    path = Path(ctx.out_dir) / f"{SENSITIVITY_STEM}.jsonl"
-    done = set()
-    if ctx.resume and path.exists():
-        done = {json.loads(line)["label"] for line in path.read_text().splitlines() if line.strip()}
-    elif path.exists():
-        path.unlink()
     fields = {f.name for f in dataclasses.fields(ScalingParams)} - {"sweep"}
     labels = [s.get("label") for s in p.sweep]
     if any(not isinstance(label, str) for label in labels) or len(set(labels)) != len(labels):
@@ -319,6 +313,12 @@ def sensitivity(ctx: StudyContext, p: ScalingParams, seed: int) -> dict:
         unknown = set(setting) - fields - {"label"}
         if unknown:
             raise ConfigError(f"experiment.sweep[{setting['label']!r}]: unknown keys {sorted(unknown)}")
+    path = Path(ctx.out_dir) / f"{SENSITIVITY_STEM}.jsonl"
+    done = set()
+    if ctx.resume and path.exists():
+        done = {json.loads(line)["label"] for line in path.read_text().splitlines() if line.strip()}
+    elif path.exists():
+        path.unlink()
     ctx.out_dir.mkdir(parents=True, exist_ok=True)
     for setting in p.sweep:
         label = setting["label"]
@@ -363,6 +363,12 @@ def _table_of(p: ScalingParams) -> dict:
     return {f.name: list(v) if isinstance(v := getattr(p, f.name), tuple) else v for f in dataclasses.fields(p)}
 
 
+def _mean_sd(t_half: np.ndarray) -> str:
+    done = t_half[np.isfinite(t_half)]
+    text = f"{done.mean():.0f} ± {done.std():.0f}" if len(done) else "–"
+    return text + (f" ({len(t_half) - len(done)} censored)" if len(done) < len(t_half) else "")
+
+
 def _sensitivity_table(path: Path) -> None:
     rows = []
     for line in path.read_text().splitlines():
@@ -371,11 +377,12 @@ def _sensitivity_table(path: Path) -> None:
         ratio = r["ratio_aligner_over_fronter"]
         # SE of the ratio of means from each design's seed-to-seed SD (placements are shared: conservative)
         se = ratio * math.sqrt(np.var(fr, ddof=1) / len(fr) / np.mean(fr) ** 2
-                               + np.var(al, ddof=1) / len(al) / np.mean(al) ** 2) if len(fr) > 1 else math.nan
+                               + np.var(al, ddof=1) / len(al) / np.mean(al) ** 2) \
+            if len(fr) > 1 and np.isfinite(ratio) else math.nan  # fmt: skip
         ph = r["physics"]
         rows.append([r["label"], r["n_agents"], len(fr), f"x{r['kappa_factor']:g} ({r['kappa_aligner_per_m']:.3g})",
                      f"{ph['stopped_mobility']:g}", f"{ph['k_rep']:g}", f"{ph['dt']:g}", f"{ph['persistence_s']:g}",
-                     f"{np.nanmean(fr):.0f} ± {np.nanstd(fr):.0f}", f"{np.nanmean(al):.0f} ± {np.nanstd(al):.0f}",
+                     _mean_sd(fr), _mean_sd(al),
                      f"{ratio:.2f} ± {se:.2f}", f"{r['censored_fronter']}/{r['censored_aligner']}"])  # fmt: skip
     table = mc.markdown_table(
         ["setting", "N", "seeds", "kappa (x Table 1; aligner 1/m)", "stopped mobility", "k_rep (N/m)", "dt (s)",
