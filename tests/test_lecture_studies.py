@@ -86,8 +86,8 @@ def test_noise_scenarios_are_overrides_of_the_method_files(tmp_path):
 def test_noisy_rosenbrock_measures_the_committed_table():
     rows = {(r["method"], r["noise_std"]): r for r in _rows("noisy_rosenbrock")}
     samples = noisy_rosenbrock.measure(RESULTS / "noisy_rosenbrock")
-    expected = [math.log10(rows["pso", n]["true_best_mean"]) - math.log10(rows["noise_resistant_pso", n]["true_best_mean"])
-                for n in (1.0, 10.0, 100.0)]  # fmt: skip
+    f = {k: r["true_best_mean"] for k, r in rows.items()}
+    expected = [math.log10(f["pso", n]) - math.log10(f["noise_resistant_pso", n]) for n in (1.0, 10.0, 100.0)]
     np.testing.assert_allclose(samples["000.rosenbrock_nr_pso"].values, expected)
     assert samples["000.rosenbrock_nr_pso"].unit_of_n == "noise levels"
     assert "20000 evaluations each" in samples["000.rosenbrock_nr_ga"].note

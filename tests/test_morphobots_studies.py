@@ -67,6 +67,10 @@ def test_files_share_their_keys_through_extends():
     for name in ("phototaxis", "scaling", "social", "evolved"):
         exp = config.load(f"morphobots/{name}")["experiment"]
         assert exp["arena_diameter"] == 1.5 and exp["dt"] == 0.02, name
+    learning = config.load("morphobots/learning")["experiment"]
+    for name in ("social", "evolved"):
+        exp = config.load(f"morphobots/{name}")["experiment"]
+        assert {k: exp[k] for k in learning} == learning, name
 
 
 # -- runs ------------------------------------------------------------------------------------

@@ -42,7 +42,8 @@ def _circle(n_steps, turns, drift):
     t = np.linspace(0, 1, n_steps)
     phase = 2 * math.pi * turns * t
     centre = np.stack([drift * t, np.zeros_like(t)], axis=1)
-    xy = np.stack([np.stack([np.cos(phase + k * math.pi / 2), np.sin(phase + k * math.pi / 2)], -1) for k in range(4)], 1)
+    xy = np.stack([np.stack([np.cos(phase + k * math.pi / 2), np.sin(phase + k * math.pi / 2)], -1)
+                   for k in range(4)], 1)  # fmt: skip
     return centre[:, None, :] + 0.1 * xy, centre
 
 
@@ -94,7 +95,8 @@ def test_post_and_last_generation_read_both_layouts(tmp_path):
     _write_jsonl(old / "evolution.jsonl", [{"replication": r, "generation": g, "fitness_best": 0.1 * g + r,
                                             "best_so_far": 0.2 * g + r} for r in (0, 1) for g in (1, 2)])  # fmt: skip
     _write_jsonl(old / "posteval.jsonl", [{"replication": r, "mean": m, "std": 0.0, "min": m, "n_trials": 3,
-                                           "components": {"distance": 2 * m}} for r, m in ((0, 0.5), (1, 0.25))])  # fmt: skip
+                                           "components": {"distance": 2 * m}}
+                                          for r, m in ((0, 0.5), (1, 0.25))])  # fmt: skip
     np.save(old / "posteval_fitness.npy", np.array([[0.5, 0.4, 0.6], [0.25, 0.25, 0.25]], np.float32))
     post = read_post(old)
     np.testing.assert_allclose(post.means, [0.5, 0.25])
@@ -144,7 +146,8 @@ def test_generalization_claims_from_scripted_trials(tmp_path):
     assert verdicts["001.tableVI_larger_slower_star8"] == "reproduced"
 
 
-@pytest.mark.parametrize("name, run_dir", [("coordinated_motion", "swarmbot"), ("hole_avoidance", "hole_avoidance_h100")])
+@pytest.mark.parametrize("name, run_dir", [("coordinated_motion", "swarmbot"),
+                                           ("hole_avoidance", "hole_avoidance_h100")])
 def test_committed_runs_are_measured_from_their_files(name, run_dir):
     """`reproduce NAME --measure-only` on the runs committed before the one run loop: every claim measured."""
     study = STUDIES[name]
@@ -190,5 +193,6 @@ def test_study_runs_measures_and_resumes(tmp_path):
     checkpoint.checkpoint_path(out / "evolution" / "checkpoints", 2).unlink()
     runner.run_scenario(again, "coordinated_motion", sub="evolution")
     resumed = [json.loads(x) for x in (out / "evolution" / "metrics.jsonl").read_text().splitlines()]
-    assert [(x["replication"], x["generation"]) for x in resumed] == [(x["replication"], x["generation"]) for x in metrics]
+    key = lambda x: (x["replication"], x["generation"])  # noqa: E731
+    assert [key(x) for x in resumed] == [key(x) for x in metrics]
     assert all(math.isclose(a["fitness_best"], b["fitness_best"], rel_tol=1e-6) for a, b in zip(metrics, resumed))

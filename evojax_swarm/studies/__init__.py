@@ -13,6 +13,8 @@ from evojax_swarm.studies.base import STUDIES, Claim, Profile, Sample, Study, St
 
 #: the study modules; each registers its studies on import
 MODULES = (
+    "ant_aggregation",
+    "ant_aggregation_variants",
     "coordinated_motion",
     "hole_avoidance",
     "homing",

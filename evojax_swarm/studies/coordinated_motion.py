@@ -292,11 +292,17 @@ def _condition_task(base_task, name: str, n_steps: int, fields: dict):
         raise ConfigError(f"generalization condition {name!r}: {e}") from None
 
 
-def _old_records(out_dir: Path, n_trials: int, n_steps: int) -> tuple[list[dict], list[dict]]:
-    """Conditions already done with these sizes (a resumed study): their records and trials."""
+def _same_run(record: dict, theta: np.ndarray, n_trials: int, n_steps: int) -> bool:
+    """A record of this controller with these sizes (what a resumed study keeps)."""
+    genome = record.get("genome")
+    return (record.get("n_trials") == n_trials and record.get("n_steps") == n_steps and genome is not None
+            and np.allclose(genome, theta, rtol=0, atol=1e-6))  # fmt: skip
+
+
+def _old_records(out_dir: Path, theta: np.ndarray, n_trials: int, n_steps: int) -> tuple[list[dict], list[dict]]:
+    """Conditions already done for this controller with these sizes: their records and trials."""
     trials = read_jsonl(out_dir / "generalization_trials.jsonl")
-    records = [r for r in read_jsonl(out_dir / "generalization.jsonl")
-               if r.get("n_trials") == n_trials and r.get("n_steps") == n_steps]  # fmt: skip
+    records = [r for r in read_jsonl(out_dir / "generalization.jsonl") if _same_run(r, theta, n_trials, n_steps)]
     done = {r["condition"] for r in records}
     return records, [t for t in trials if t["condition"] in done]
 
@@ -312,7 +318,7 @@ def generalize(out_dir: Path, base_task, theta: np.ndarray, conditions: dict[str
     unknown = [c for c in run if c not in conditions]
     if unknown:
         raise ConfigError(f"generalization: unknown conditions {unknown} (known: {', '.join(conditions)})")
-    records, per_trial = _old_records(out_dir, n_trials, n_steps) if resume else ([], [])
+    records, per_trial = _old_records(out_dir, theta, n_trials, n_steps) if resume else ([], [])
     paths_file = out_dir / "generalization_paths.npz"
     paths = dict(np.load(paths_file)) if resume and paths_file.exists() else {}
     for name in run:
@@ -326,7 +332,7 @@ def generalize(out_dir: Path, base_task, theta: np.ndarray, conditions: dict[str
         trials = trial_measures(task, fitness, comps, traj)
         rec = {"condition": name, **_summary(task, trials),
                "inversions_per_trial": float(np.mean([r["inversions"] for r in trials])), "wall_s": wall,
-               "device": device_label()}  # fmt: skip
+               "device": device_label(), "genome": np.asarray(theta, np.float64).tolist()}  # fmt: skip
         records.append(rec)
         per_trial += [{"condition": name, "trial": i, **r} for i, r in enumerate(trials)]
         paths[f"{name}/turret_xy"], paths[f"{name}/centre"] = traj["turret_xy"][0], traj["centre"][0]
@@ -404,8 +410,7 @@ def semirigid_sweep(out_dir: Path, base_task, theta: np.ndarray, condition: dict
     pivot), the trials of :func:`generalize`: ``semirigid_sweep.{jsonl,png}``."""
     out_dir = Path(out_dir)
     path = out_dir / "semirigid_sweep.jsonl"
-    old = {r["pivot_range_deg"]: r for r in read_jsonl(path)
-           if r.get("n_trials") == n_trials and r.get("n_steps") == n_steps} if resume else {}  # fmt: skip
+    old = {r["pivot_range_deg"]: r for r in read_jsonl(path) if resume and _same_run(r, theta, n_trials, n_steps)}
     records, examples = [], {}
     for pivot in pivot_ranges:
         if pivot in old:
@@ -422,7 +427,8 @@ def semirigid_sweep(out_dir: Path, base_task, theta: np.ndarray, condition: dict
                **{k: summary[k] for k in ("n_trials", "n_steps", "seconds", "avg_cm", "std_cm", "se_cm", "ratio",
                                           "rot_eq", "not_converged", "convergence_s")},
                "distances_cm": [round(r["distance_cm"], 2) for r in trials], "wall_s": wall,
-               "device": device_label(), "command": command_line()}  # fmt: skip
+               "device": device_label(), "command": command_line(),
+               "genome": np.asarray(theta, np.float64).tolist()}  # fmt: skip
         records.append(rec)
         examples[pivot] = (traj["turret_xy"][0], traj["centre"][0], task.geometry.turret_radius)
         write_jsonl(path, records)
@@ -475,7 +481,7 @@ def best_controller(out_dir: Path) -> tuple[np.ndarray, int]:
     """The post-evaluated genome with the best mean (the paper's "30th run"), and its replication."""
     post = read_post(out_dir)
     if post is None:
-        raise ConfigError(f"{out_dir}: no post-evaluation (the generalization needs the scenario's [post] episodes > 0)")
+        raise ConfigError(f"{out_dir}: no post-evaluation (the generalization needs [post] episodes > 0)")
     best = int(np.argmax(post.means))
     genomes = np.atleast_2d(np.load(Path(out_dir) / EVOLUTION / "post_genome.npy"))
     return genomes[best], best

@@ -47,6 +47,7 @@ __all__ = [
     "read_rows",
     "spread",
     "last_generation",
+    "per_replication",
 ]
 
 

@@ -5,7 +5,8 @@ Parameter files are ``scenarios/morphobots/<name>.toml`` in the one scenario for
 (:mod:`evojax_swarm.config`): a top-level ``seed``, an ``[experiment]`` table of the
 experiment's parameters, ``[profile.quick.experiment]`` / ``[profile.paper.experiment]``
 for the CI-sized and the paper-sized runs, ``extends`` for the keys files share
-(``robots.toml``: the robot model; ``arena.toml``: the phototaxis arena).
+(``robots.toml``: the robot model; ``arena.toml``: the phototaxis arena;
+``learning.toml``: the social learning of Fig. 7).
 :func:`read_experiment` reads one under the study's profile and checks its keys against
 the experiment's parameter dataclass (an unknown or missing key is a ConfigError that
 names it).
@@ -84,6 +85,7 @@ __all__ = [
     "inner_share",
     "learning_batch",
     "run_learning",
+    "measured",
     "paired_ratio",
     "block_ratios",
 ]
@@ -254,6 +256,17 @@ def stack_trees(trees: Sequence[Any]) -> Any:
 
 
 # -- samples --------------------------------------------------------------------------------
+
+
+def measured(measure: Callable[[Path], dict]) -> Callable[[Path], dict]:
+    """A study's ``measure`` that leaves out the samples without a finite value (a claim with
+    none was not measured: every swarm censored, say)."""
+
+    @functools.wraps(measure)
+    def finite(out_dir) -> dict:
+        return {k: s for k, s in measure(Path(out_dir)).items() if np.any(np.isfinite(s.values))}
+
+    return finite
 
 
 def paired_ratio(numerator: Sequence[float], denominator: Sequence[float]) -> np.ndarray:

@@ -22,7 +22,7 @@ policy of Fig. 6 (stop where P > 0.5) and a social-learning swarm of experiment 
 scenarios (e.g. ``generations=20``), as does ``--replications``.
 
 Assumed: the training budgets of the two scenario files; the social-learning keys of
-``scenarios/morphobots/social.toml`` (repeated in ``evolved.toml``); the run-and-tumble
+``scenarios/morphobots/learning.toml`` (shared with experiment e); the run-and-tumble
 of the trained task for the calibrated and evolved swarms.
 """
 
@@ -71,6 +71,7 @@ class EvolvedParams:
     communication_capacity: int
     inherit_reward: bool
     sensor_noise: float
+    training_pictures: bool = True  # draw an episode of each trained controller (a compile each)
 
     def __post_init__(self):
         if self.seeds < 1:
@@ -109,6 +110,7 @@ def run(ctx: StudyContext) -> dict:
     if ctx.resume and mc.results_path(ctx.out_dir, STEM) is not None:
         ctx.progress(f"{STEM}: results present, kept")
         return {}
+    train_ctx = dataclasses.replace(train_ctx, draw=ctx.draw and p.training_pictures)
     runs = {}
     for label, (scenario, sub) in TRAINING.items():
         runs[label] = _trained(run_scenario(train_ctx, scenario, sub=sub))
@@ -163,7 +165,7 @@ def run(ctx: StudyContext) -> dict:
         rows,
     )  # fmt: skip
     notes = (f"{n} {design}s, {seeds} fresh placements per controller (means over them). Training runs: "
-             f"{', '.join(sub for _, sub in TRAINING.values())}/. The claims and their verdicts: fidelity.md.")  # fmt: skip
+             f"{', '.join(sub + '/' for _, sub in TRAINING.values())}. The claims and their verdicts: fidelity.md.")  # fmt: skip
     fig = _figure(curves, n, design) if ctx.draw else None
     return mc.write_results(ctx.out_dir, STEM, records, table, fig, notes)
 
@@ -197,6 +199,7 @@ CLAIMS = (
 )  # fmt: skip
 
 
+@mc.measured
 def measure(out_dir) -> dict[str, Sample]:
     """The claims from ``morphobots_evolved.jsonl``. The committed format has F̄ as a mean
     over the placements only (n = 1 for the ratio) and one genome per training run."""

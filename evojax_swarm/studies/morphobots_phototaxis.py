@@ -204,6 +204,7 @@ CLAIMS = (
 )  # fmt: skip
 
 
+@mc.measured
 def measure(out_dir) -> dict[str, Sample]:
     """The claims from ``morphobots_phototaxis.jsonl`` (the tau_P = 18 s variant), per
     placement. The committed format holds means over the placements only (n = 1); there

@@ -417,6 +417,7 @@ def _paired_ratios(fr: dict, al: dict) -> tuple[np.ndarray, int]:
     return mc.paired_ratio(ta, tf), int(bound.sum())
 
 
+@mc.measured
 def measure(out_dir) -> dict[str, Sample]:
     """The claims from ``morphobots_scaling.jsonl`` (or the committed paper-sized
     ``morphobots_scaling_full.jsonl``): paired ratios at the largest and smallest size."""

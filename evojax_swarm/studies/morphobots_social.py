@@ -185,22 +185,30 @@ def _window_means(record: dict, lo: float, hi: float) -> np.ndarray | None:
     return np.asarray(record["curve_F_seeds"], float)[:, sel].mean(axis=1)
 
 
+@mc.measured
 def measure(out_dir) -> dict[str, Sample]:
-    """The claims from ``morphobots_social.jsonl``, at N = 64, from each swarm's F(t).
+    """The claims from ``morphobots_social.jsonl``, at N = 64 (a run without it: its smallest
+    swarm, noted), from each swarm's F(t).
     A run that does not reach a claim's window does not measure it (the committed
     40-min runs, written before the curves were kept, reach none)."""
-    by = {r["design"]: r for r in mc.read_records(out_dir, STEM)
-          if r.get("experiment") == "social" and r["n_agents"] == CLAIM_N and "curve_t_s" in r}  # fmt: skip
+    records = [r for r in mc.read_records(out_dir, STEM) if r.get("experiment") == "social" and "curve_t_s" in r]
+    sizes = {r["n_agents"] for r in records}
+    if not sizes:
+        return {}
+    n = CLAIM_N if CLAIM_N in sizes else min(sizes)  # a quick run has only a smaller swarm
+    by = {r["design"]: r for r in records if r["n_agents"] == n}
     if set(by) != set(DESIGNS):
         return {}
     out = {}
+    size = "" if n == CLAIM_N else f"N = {n}, not {CLAIM_N}"
     end = float(by["fronter"]["curve_t_s"][-1])
-    if end >= LEARNED_WINDOW_S[1]:
+    reached = end + 1.0  # record times carry float32 rounding
+    if reached >= LEARNED_WINDOW_S[1]:
         for d in DESIGNS:
-            out[f"003.fig7g_learned_{d}s"] = Sample(_window_means(by[d], *LEARNED_WINDOW_S), "swarms")
-    if end >= LATE_FROM_S + LATE_MIN_S:
+            out[f"003.fig7g_learned_{d}s"] = Sample(_window_means(by[d], *LEARNED_WINDOW_S), "swarms", size)
+    if reached >= LATE_FROM_S + LATE_MIN_S:
         late = {d: _window_means(by[d], LATE_FROM_S + 1e-6, end) for d in DESIGNS}
-        note = f"t = {LATE_FROM_S / 60:.0f}-{end / 60:.0f} min"
+        note = "; ".join(x for x in (size, f"t = {LATE_FROM_S / 60:.0f}-{end / 60:.0f} min") if x)
         for d in DESIGNS:
             out[f"003.fig7h_late_{d}s"] = Sample(late[d], "swarms", note)
         out["003.fig7h_late_gap"] = Sample(late["fronter"] - late["aligner"], "pairs of swarms", note)

@@ -198,6 +198,7 @@ CLAIMS = (
 )  # fmt: skip
 
 
+@mc.measured
 def measure(out_dir) -> dict[str, Sample]:
     """The claims from ``morphobots_transport.jsonl``: ratios per placement (the designs
     share placements and noise keys). The committed format has the contact count as a

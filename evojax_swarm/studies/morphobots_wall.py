@@ -250,6 +250,7 @@ CLAIMS = (
 )  # fmt: skip
 
 
+@mc.measured
 def measure(out_dir) -> dict[str, Sample]:
     """The claims from ``morphobots_wall.jsonl``: the variant whose persistence time is the
     paper's tau_P. Ratios over blocks of paired encounters; times over encounters. The

@@ -24,7 +24,6 @@ the benchmark script this study replaces, plus the per-seed values), ``.md`` and
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np

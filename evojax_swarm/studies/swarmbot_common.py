@@ -167,7 +167,7 @@ def write_posteval_table(out_dir: Path, post: PostEvaluation, paper: tuple[float
     lo, hi = paper
     notes = (f"{what}: {len(post.means)} genomes, each over {post.n_trials} trials: means in "
              f"[{post.means.min():.3f}, {post.means.max():.3f}] (paper, {paper_text}: [{lo:g}, {hi:g}]). "
-             f"Read from {post.source}; 'in evolution' is the genome's fitness over its trials during evolution.")  # fmt: skip
+             f"Read from {post.source}; 'in evolution': its fitness over its trials in evolution.")  # fmt: skip
     (out_dir / "posteval.md").write_text(table + "\n\n" + notes + "\n")
     fig, (ax,) = figure()
     if post.trials is not None:
