@@ -430,8 +430,8 @@ def measure(out_dir) -> dict[str, Sample]:
     at_big, bound_big = _paired_ratios(by[big, "fronter"], by[big, "aligner"])
     note = f"N = {big}" + (f"; {bound_big} censored aligner T½ counted as the time simulated" if bound_big else "")
     out = {"003.fig6h_slower_at_scale": Sample(at_big, "placements", note)}
-    if big > small:
-        at_small, bound_small = _paired_ratios(by[small, "fronter"], by[small, "aligner"])
+    at_small, _ = _paired_ratios(by[small, "fronter"], by[small, "aligner"])
+    if big > small and np.any(np.isfinite(at_small)):
         base = np.nanmean(at_small)
         out["003.fig6h_growth"] = Sample(at_big / base, "placements at the largest N",
                                          f"N = {small} -> {big}; the mean ratio at N = {small} ({base:.3g}, "

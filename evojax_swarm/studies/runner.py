@@ -152,10 +152,12 @@ def _rows_under(results_dir: Path) -> list[dict]:
 
 
 def latest_rows(results_dir: Path) -> dict[str, dict]:
-    """Per claim, the row that speaks for it: the largest profile, then the latest date."""
+    """Per claim, the row that speaks for it: a measured one, of the largest profile, with the
+    most values (replications, trials), then the latest."""
     best: dict[str, dict] = {}
     for row in _rows_under(results_dir):
-        rank = (row["verdict"] != "not run", PROFILE_RANK.get(row["profile"], 1), row["date"])
+        n = row["ours"]["n"] if row["ours"] else 0
+        rank = (row["verdict"] != "not run", PROFILE_RANK.get(row["profile"], 1), n, row["date"])
         cur = best.get(row["claim"])
         if cur is None or rank > cur[0]:
             best[row["claim"]] = (rank, row)
