@@ -1,6 +1,19 @@
-"""The ant-aggregation task (seed 004): Table 2 inputs, eqs. 2-6, fall masking, one compiled generation."""
+"""The ant-aggregation task (seed 004): Table 2 inputs, eqs. 2-6, fall masking, one compiled
+generation, and its studies on the one run loop (resume, the ES centre's post-evaluation, the
+committed runs read back).
 
+MJX compiles are what these tests cost (tens of seconds each on a loaded 2-core CPU). The fast
+ones share one quick-profile experiment (``quick``, module-scoped): one compiled generation,
+one compiled post-evaluation and one compiled episode recording serve every test that runs
+the ants, and the registry test of the studies (tests/test_studies.py) meets the same
+post-evaluation and recording again (same task, cached). Tests marked ``slow`` run with ``-m slow``.
+"""
+
+import dataclasses
+import json
 import math
+import shutil
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -9,14 +22,39 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
+from evojax_swarm import experiment
 from evojax_swarm.experiment import ConfigError, apply_overrides, build, load_scenario
+from evojax_swarm.io import checkpoint
+from evojax_swarm.io.metrics import read_metrics
 from evojax_swarm.physics.mjx import ants
+from evojax_swarm.studies import STUDIES
+from evojax_swarm.studies import ant_aggregation_common as common
+from evojax_swarm.studies.ant_aggregation_variants import VARIANTS, write_compare
+from evojax_swarm.studies.base import StudyContext
+from evojax_swarm.studies.runner import reproduce
 from evojax_swarm.tasks import TASKS, make_task
 from evojax_swarm.tasks.rollout import rollout
-from evojax_swarm.tasks.ant_aggregation import ANT_FITNESS, ANT_PROGRESS, AntAggregation, AntWorld, pair_deviation
+from evojax_swarm.tasks.ant_aggregation import (
+    ANT_FITNESS,
+    ANT_PROGRESS,
+    AntAggregation,
+    AntWorld,
+    mean_pair_distance,
+    pair_deviation,
+)
 
 # Short episodes, one physics step per control step: every MJX compile here is small.
 FAST = dict(n_steps=4, n_substeps=1, control_dt=0.0165 / 4)
+RESULTS = Path(__file__).resolve().parent.parent / "benchmarks" / "results"
+# the quick profile of the scenario and of the study, saved after every generation
+QUICK = ["chunk=1", "checkpoint_every=1"]
+
+
+@pytest.fixture(scope="module")
+def quick():
+    """The study's quick experiment (its task exactly the study's), built once: every run of it
+    shares one compiled generation, post-evaluation and recording."""
+    return build(load_scenario("ant_aggregation", profile="quick", overrides=QUICK))
 
 
 def test_registered_with_the_paper_structure():
@@ -283,9 +321,14 @@ def test_fitness_variant_scenarios(scenario):
         assert task == build(load_scenario("ant_aggregation_mates", overrides=["task.mate_sensor=false"])).task
     if scenario not in ("ant_aggregation", *staged):
         return  # the others inherit the profiles unchanged
-    # the CI-sized profile and the paper's budget (Table 3); a staged file moves its stage into the quick run
+    # post-evaluation over 3 episodes (Table 3), of each replication's best sample
+    assert exp.config["post"] == {"episodes": 3, "genome": "best"}
+    # the CI-sized profile (the paper's physics step, one per control step) and the paper's budget
+    # (Table 3); a staged file moves its stage into the quick run
     quick = build(load_scenario(scenario, profile="quick"))
-    assert (quick.config["generations"], quick.task.n_steps, quick.strategy.n_pairs) == (2, 10, 2)
+    assert (quick.config["generations"], quick.task.n_steps, quick.strategy.n_pairs) == (2, 5, 1)
+    assert quick.task.physics_dt == task.physics_dt and quick.task.n_substeps == 1
+    assert quick.config["post"]["episodes"] == 1
     assert quick.task.fitness == fitness and all(u < 2 for u, _ in quick.stages)
     paper = build(load_scenario(scenario, profile="paper"))
     assert (paper.config["budget_eval_steps"], paper.config["replications"]) == (5e7, 30)
@@ -322,29 +365,32 @@ def test_a_fall_masks_the_rest_of_the_episode():
     del sw
 
 
-def test_one_generation_compiles_once_and_a_fall_freezes_the_world():
-    raw = apply_overrides(load_scenario("ant_aggregation"), [
-        "strategy.n_pairs=2", "task.n_steps=4", "task.n_substeps=1", "task.control_dt=0.004125", "chunk=1",
-    ])
-    exp = build(raw)
-    trainer = exp.trainer
+def test_one_generation_compiles_once(quick):
+    """The quick experiment's generation: one compile for any number of runs, every component
+    finite, 5-step episodes that nobody falls out of."""
+    trainer = quick.trainer
     state = trainer.init(jax.random.key(0))
     state, h1 = trainer.run(state, 1)
     state, h2 = trainer.run(state, 1)
     assert trainer.compiled_chunks == 1
-    assert int(state.generation) == 2 and int(state.episodes) == 2 * 4
+    assert int(state.generation) == 2 and int(state.episodes) == 2 * 2  # one pair: 2 episodes a generation
     for h in (h1, h2):
         assert np.all(np.isfinite(h["fitness_best"])) and np.all(h["n_nonfinite"] == 0)
-        for name in ("F", "P", "D", "S", "J", "D_wide", "G", "steps", "fallen", "travel", "spread"):
+        for name in ("F", "P", "D", "S", "J", "D_wide", "G", "steps", "fallen", "travel", "spread", "on_course"):
             assert np.all(np.isfinite(h[f"mean/{name}"])), name
-        assert np.all(h["mean/steps"] == 4) and np.all(h["mean/fallen"] == 0)  # nobody falls in 4 steps
-    # a fall height above the start pose: every episode ends in its first step, and
-    # the world stays frozen from then on
-    task = exp.task
-    theta = trainer.best(state)[0]
-    fallen = AntAggregation(**{**{f: getattr(task, f) for f in ("n_steps", "n_substeps", "control_dt")},
-                               "fall_height": 10.0})
-    run = jax.jit(lambda key: rollout(fallen, key, jnp.asarray(theta)[None], record_every=1))
+        assert np.all(h["mean/steps"] == 5) and np.all(h["mean/fallen"] == 0)  # nobody falls in 5 steps
+        assert np.all(np.abs(h["mean/on_course"]) <= 1.0)  # a cosine
+
+
+# Slow: an MJX compile of its own (a task that falls at once), about two minutes on a loaded 2-core
+# CPU; the score's masking of a fall is tested without physics by test_a_fall_masks_the_rest_of_the_episode.
+@pytest.mark.slow
+def test_a_fall_freezes_the_world(quick):
+    """A fall height above the start pose: every episode ends in its first step, and the world
+    stays frozen from then on."""
+    fallen = dataclasses.replace(quick.task, fall_height=10.0)
+    theta = jax.random.normal(jax.random.key(1), (1, fallen.dim)) * 0.1
+    run = jax.jit(lambda key: rollout(fallen, key, theta, record_every=1))
     fit, comp, traj = run(jax.random.key(3))
     assert float(comp["steps"][0]) == 1 and float(comp["fallen"][0]) == 1
     assert np.all(np.isfinite(np.asarray(fit)))
@@ -354,84 +400,146 @@ def test_one_generation_compiles_once_and_a_fall_freezes_the_world():
     np.testing.assert_array_equal(np.asarray(traj.data.qpos[1:]), np.broadcast_to(traj.data.qpos[0], traj.data.qpos[1:].shape))
 
 
-def _ants_benchmark():
-    """``benchmarks/mjx_ants.py`` as a module (it is a script, not part of the package)."""
-    import importlib.util
-    import pathlib
+def test_the_study_resumes_bit_identically_and_post_evaluates_the_centre(tmp_path, quick):
+    """The paper study on the one run loop: its evolution saved after every generation and
+    resumed bit for bit (metrics, evaluation steps counted from the episodes' steps, the
+    post-evaluation), then the study goes on from it: the evolution kept, the ES centre of the
+    last checkpoint post-evaluated on the same episodes (a post-only run), the claims measured."""
+    full = tmp_path / "full"
+    experiment.run(quick, full, draw=False)
+    out = tmp_path / "study"
+    evolution = out / "evolution"
+    experiment.run(dataclasses.replace(quick, config={**quick.config, "generations": 1}), evolution, draw=False)
+    first = read_metrics(evolution / "metrics.jsonl")
+    meta = checkpoint.read_meta(checkpoint.latest(evolution / "checkpoints"))
+    assert [r["generation"] for r in first] == [1] and meta["generation"] == 1
+    assert meta["eval_steps"] == [first[0]["eval_steps"]] == [5 * 2]  # 5 steps x 2 episodes, no falls
+    experiment.run(quick, evolution, resume_from=checkpoint.latest(evolution / "checkpoints"), draw=False)
+    rows = read_metrics(evolution / "metrics.jsonl")
+    assert rows[0] == first[0]  # kept, not rerun
+    assert rows[1]["eval_steps"] == 2 * first[0]["eval_steps"]
+    assert [g for g, _ in checkpoint.list_checkpoints(evolution / "checkpoints")] == [1, 2]  # every chunk saved
+    for name in ("metrics.jsonl", "post.jsonl", "post_genome.npy"):
+        assert (evolution / name).read_bytes() == (full / name).read_bytes(), name
+    assert quick.trainer.compiled_chunks == 1  # every run of the quick experiment shares one compile
 
-    path = pathlib.Path(__file__).resolve().parent.parent / "benchmarks" / "mjx_ants.py"
-    spec = importlib.util.spec_from_file_location("mjx_ants_bench", path)
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
-    return bench
+    ctx = StudyContext(out_dir=out, profile="quick", overrides=tuple(QUICK), resume=True, progress=lambda m: None)
+    fidelity = {r["claim"]: r for r in reproduce(STUDIES["ant_aggregation"], ctx)}
+    assert (evolution / "metrics.jsonl").read_bytes() == (full / "metrics.jsonl").read_bytes()  # complete: kept
+    best, center = (json.loads((d / "post.jsonl").read_text()) for d in (evolution, out / "post_center"))
+    assert (best["genome"], center["genome"]) == ("best", "center")
+    assert (center["generation"], center["seed"], center["episodes"]) == (2, best["seed"], 1)  # the same episode
+    state, _ = checkpoint.load(checkpoint.latest(evolution / "checkpoints"), quick.trainer.init(jax.random.key(0)))
+    centre = np.load(out / "post_center" / "post_genome.npy")
+    np.testing.assert_array_equal(centre, np.asarray(quick.strategy.center(state.strategy_state)))
+    assert not np.array_equal(centre, np.load(evolution / "post_genome.npy"))  # not the best sample
+    assert center["post_fitness"] != best["post_fitness"]
+    for name in ("posteval.md", "posteval.png", "components.png", "fidelity.md", "study.json"):
+        assert (out / name).stat().st_size > 0, name
+    assert not (out / "tracks.npz").exists()  # quick: no Fig. 5 recording (one more compile)
+    assert set(fidelity) == {c.id for c in STUDIES["ant_aggregation"].claims}
+    ours = {k: r["ours"] for k, r in fidelity.items()}
+    assert ours["004.posteval_fitness"]["values"] == [best["post_fitness_mean"]]
+    assert "ES centres on the same episodes" in ours["004.posteval_fitness"]["note"]
+    assert ours["004.fig3_D_zero"]["values"] == [best["post_D"]]
+    assert ours["004.fig5_toward_target"]["values"] == [pytest.approx(best["post_on_course"])]
+    assert ours["004.fig5_no_aggregation"]["values"] == [pytest.approx(best["post_spread"] / 2.7313708)]
+    assert all(r["verdict"] != "reproduced" for r in fidelity.values())  # one replication shows no spread
 
 
-def _tiny_reproduce(out, variant, post_episodes, extra_set=()):
-    """``reproduce`` arguments for one replication of a 1-pair ES on 3-step episodes."""
-    return ["--replications", "1", "--chunk", "1", "--post-episodes", str(post_episodes), "--variants", variant,
-            "--out", str(out), "--set", "strategy.n_pairs=1", "task.n_steps=3", "task.n_substeps=1",
-            "task.control_dt=0.004125", *extra_set]  # fmt: skip
+def test_measure_reads_the_committed_runs():
+    """The converter: the runs of the old benchmark loop (benchmarks/mjx_ants.py reproduce) are
+    measured from their files, as they were committed."""
+    study = STUDIES["ant_aggregation"]
+    paper = RESULTS / "mjx_ants_gpu_h100" / "paper"
+    post = [json.loads(x) for x in (paper / "post_paper.jsonl").read_text().splitlines()]
+    samples = study.measure(paper)
+    assert set(samples) == {c.id for c in study.claims}
+    np.testing.assert_allclose(samples["004.posteval_fitness"].values, [p["post_fitness_mean"] for p in post])
+    summary = json.loads((paper / "summary.jsonl").read_text().splitlines()[-1])
+    assert np.mean(samples["004.posteval_fitness"].values) == pytest.approx(summary["post_fitness_mean"])
+    assert "best genome, 3 episodes, after 50 generations" in samples["004.posteval_fitness"].note
+    np.testing.assert_allclose(samples["004.fig3_D_zero"].values, [p["post_D"] for p in post])
+    np.testing.assert_allclose(samples["004.fig3_J_per_step"].values, [p["post_J"] / p["post_steps"] for p in post])
+    assert samples["004.fig5_toward_target"].unit_of_n == "drawn episodes"  # on_course was not logged then
+    assert len(samples["004.fig5_no_aggregation"].values) == 1  # tracks_paper.npz: one episode
+    row = common.convert_old_post(post[0])
+    assert (row["replication"], row["generation"], row["genome"], row["episodes"]) == (0, 50, "best", 3)
+    assert row["fitness_during_evolution"] == post[0]["best_during_evolution"] and row["post_P"] == post[0]["post_P"]
+    # the variants' committed CPU runs: the mate sensor against its blind control
+    cpu = RESULTS / "mjx_ants_cpu"
+    spread = {v: [json.loads(x)["mean/spread"] for x in (cpu / v / f"generations_{v}.jsonl").read_text().splitlines()]
+              for v in ("mates", "wide")}  # fmt: skip
+    (ratio,) = STUDIES["ant_aggregation_variants"].measure(cpu)["004.s6_communication"].values
+    assert ratio == pytest.approx(np.mean(spread["wide"][-10:]) / np.mean(spread["mates"][-10:]))
 
 
-def test_reproduce_saves_every_chunk_and_resumes(tmp_path):
-    """The benchmark's evolution goes on from its saved state instead of starting over."""
-    import json
-
-    from evojax_swarm.io import checkpoint
-
-    bench = _ants_benchmark()
-    tiny = _tiny_reproduce(tmp_path, "paper", post_episodes=1)
-    log = tmp_path / "generations_paper.jsonl"
-    bench.main(["reproduce", "--generations", "1", *tiny])
-    first = json.loads(log.read_text())
-    assert checkpoint.read_meta(tmp_path / "state_paper.npz")["generation"] == 1
-    bench.main(["reproduce", "--generations", "2", "--resume", *tiny])
-    rows = [json.loads(x) for x in log.read_text().splitlines()]
-    assert [r["generation"] for r in rows] == [1, 2]
-    assert rows[0] == first  # kept, not rerun
-    assert rows[1]["eval_steps"] == 2 * first["eval_steps"]  # 3 steps x 2 episodes per generation, no falls
-    assert checkpoint.read_meta(tmp_path / "state_paper.npz")["generation"] == 2
-    # compare reads only the files: the table carries the post-evaluation, the tracks their episode
-    bench.main(["compare", str(tmp_path), "--out", str(tmp_path / "cmp")])
-    post = json.loads((tmp_path / "post_paper.jsonl").read_text())
+def test_compare_puts_every_variant_side_by_side(tmp_path):
+    """The comparison reads only files: a row and a curve for every variant found (here the
+    committed CPU run of eq. 6 under every variant's name), the post-evaluation in the table."""
+    src = RESULTS / "mjx_ants_cpu" / "paper"
+    for v in VARIANTS:
+        (tmp_path / v).mkdir()
+        for kind, ext in (("generations", "jsonl"), ("post", "jsonl"), ("tracks", "npz")):
+            shutil.copy(src / f"{kind}_paper.{ext}", tmp_path / v / f"{kind}_{v}.{ext}")
+    assert write_compare(tmp_path, tmp_path / "cmp") == list(VARIANTS)
     table = (tmp_path / "cmp.md").read_text()
-    assert f"| paper | 1 | 2 | {2 * first['eval_steps']} |" in table
+    rows = [x for x in table.splitlines() if x.startswith("| ") and "---" not in x]
+    assert [r.split(" | ")[0][2:] for r in rows[1:]] == list(VARIANTS)
+    last = json.loads((src / "generations_paper.jsonl").read_text().splitlines()[-1])
+    post = json.loads((src / "post_paper.jsonl").read_text())
+    assert f"| paper | 1 | {last['generation']} | {last['eval_steps']} |" in table
     assert f"{post['post_P']:.3g}" in table
     assert (tmp_path / "cmp_components.png").stat().st_size > 0 and (tmp_path / "cmp_tracks.png").stat().st_size > 0
-    with pytest.raises(SystemExit, match="no directory"):
-        bench.main(["compare", str(tmp_path / "cmp_missing_dir_is_an_error")])
-    # every variant found gets its row and its curve (the paper run's files, renamed)
-    for v in bench.SCENARIOS:
-        d = tmp_path / "all" / v
-        d.mkdir(parents=True)
-        for kind, ext in (("generations", "jsonl"), ("post", "jsonl"), ("tracks", "npz")):
-            (d / f"{kind}_{v}.{ext}").write_bytes((tmp_path / f"{kind}_paper.{ext}").read_bytes())
-    bench.main(["compare", *(str(tmp_path / "all" / v) for v in bench.SCENARIOS), "--out", str(tmp_path / "all" / "cmp")])
-    rows = [x for x in (tmp_path / "all" / "cmp.md").read_text().splitlines() if x.startswith("| ") and "---" not in x]
-    assert [r.split(" | ")[0][2:] for r in rows[1:]] == list(bench.SCENARIOS)
-    # post-evaluation only (nothing left to evolve), of the ES centre instead of the best sample
-    best_genome = np.load(tmp_path / "best_genome_paper.npy")
-    bench.main(["reproduce", "--generations", "2", "--resume", "--post-genome", "center", *tiny])
-    assert [json.loads(x)["generation"] for x in log.read_text().splitlines()] == [1, 2]
-    assert json.loads((tmp_path / "post_paper.jsonl").read_text())["genome"] == "center"
-    assert not np.array_equal(np.load(tmp_path / "best_genome_paper.npy"), best_genome)
+    assert write_compare(tmp_path / "nothing_here", tmp_path / "none") == []
 
 
-def test_reproduce_staged_switches_fitness_and_forgets_best(tmp_path):
-    """A staged variant scores its first generations with eq. 6 and the rest with its own
-    fitness, from the same ES state; the best-so-far of the first stage is forgotten."""
-    import json
+def test_the_benchmark_keeps_only_speed():
+    """``benchmarks/mjx_ants.py`` measures speed; its evolution moved to the studies."""
+    import importlib.util
 
-    bench = _ants_benchmark()
-    tiny = _tiny_reproduce(tmp_path, "staged", post_episodes=0, extra_set=("task.kernel_width=1e-6",))
-    bench.main(["reproduce", "--generations", "2", "--stage-generations", "1", *tiny])
-    rows = [json.loads(x) for x in (tmp_path / "generations_staged.jsonl").read_text().splitlines()]
-    assert [r["stage"] for r in rows] == ["paper", "staged"]
+    spec = importlib.util.spec_from_file_location("mjx_ants_bench", RESULTS.parent / "mjx_ants.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    assert not hasattr(bench, "reproduce_variant") and not hasattr(bench, "SCENARIOS")
+    with pytest.raises(SystemExit):
+        bench.main(["reproduce", "--variants", "paper"])
+
+
+# Slow: two MJX compiles (one per stage). The run loop's stage switch and forgetting of the best
+# are tested on a cheap task (tests/test_run_loop.py), the staged scenarios' stages in
+# test_fitness_variant_scenarios and each fitness function on scripted steps above.
+@pytest.mark.slow
+def test_staged_scenario_switches_fitness_and_forgets_best(tmp_path):
+    """The staged scenario scores its first generation with eq. 6 and the next with its own
+    fitness (formation_cap), from the same ES state; the first stage's best-so-far is forgotten."""
+    exp = build(load_scenario("ant_aggregation_staged", profile="quick",
+                              overrides=[*QUICK, "task.kernel_width=1e-6", "post.episodes=0"]))  # fmt: skip
+    experiment.run(exp, tmp_path, draw=False)
+    rows = read_metrics(tmp_path / "metrics.jsonl")
+    assert [r["stage"] for r in rows] == [0, 1]
     b0, b1 = ({k[5:]: v for k, v in r.items() if k.startswith("best/")} for r in rows)
     assert b0["F"] == pytest.approx(b0["P"] + b0["D"] + b0["S"] + b0["J"], rel=1e-5)  # eq. 6
     assert b1["F"] == pytest.approx(b1["PG"] + b1["S"] + b1["J"], rel=1e-5)  # formation_cap
-    assert b1["PG"] < 0.9 * b1["P"]  # the narrow gate below bites even in 3 steps: the stages differ
+    assert b1["PG"] < 0.9 * b1["P"]  # the narrow gate bites even in 5 steps: the stages differ
     assert rows[1]["best_so_far"] == rows[1]["fitness_best"] < rows[0]["best_so_far"]
-    with pytest.raises(SystemExit, match="staged at generation 1"):
-        bench.main(["reproduce", "--generations", "3", "--stage-generations", "2", "--resume", *tiny])
-    assert not list(tmp_path.glob("post_*")) and not list(tmp_path.glob("tracks_*"))  # --post-episodes 0
+    assert not (tmp_path / "post.jsonl").exists()  # post.episodes = 0
+
+
+# Slow: the Fig. 5 recording (the default and paper profiles' path) is one more MJX compile than
+# the quick profile makes; torso_tracks and plot_tracks are tested fast in tests/test_pictures.py.
+@pytest.mark.slow
+def test_the_study_records_fig5_from_the_post_evaluation(tmp_path, quick, monkeypatch):
+    """Fig. 5's drawn episode is the first post-evaluation episode of the chosen replication."""
+    from evojax_swarm.studies import ant_aggregation as study
+
+    monkeypatch.setattr(study, "NO_TRACKS", ())
+    out = tmp_path / "study"
+    experiment.run(quick, out / "evolution", draw=False)
+    ctx = StudyContext(out_dir=out, profile="quick", overrides=tuple(QUICK), resume=True, progress=lambda m: None)
+    reproduce(STUDIES["ant_aggregation"], ctx)
+    tracks = common.read_tracks(out / "tracks.npz")
+    assert tracks.replication.tolist() == [0] and tracks.xy.shape == (1, 5, 5, 2) and tracks.alive.all()
+    best = json.loads((out / "evolution" / "post.jsonl").read_text())
+    np.testing.assert_allclose(float(mean_pair_distance(tracks.xy[0, -1])), best["post_spread"], rtol=1e-4)
+    assert (out / "tracks.png").stat().st_size > 1000

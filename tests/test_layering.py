@@ -3,7 +3,7 @@
 Every module of ``evojax_swarm`` is parsed with ``ast`` (nothing is imported); every
 ``import`` statement counts, at module level or inside a function. Layers, top to bottom::
 
-    cli > studies (and the legacy experiments/) > experiment, config > trainer > io
+    cli > studies > experiment, config > trainer > io
         > tasks (with the episode loop) > strategies > policies > physics > struct
 
 A module may import its own layer and the layers below it. The exceptions the layer
@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parent.parent / PACKAGE
 #: top to bottom; the first dotted part after ``evojax_swarm.`` picks the layer
 LAYERS = (
     ("cli",),
-    ("studies", "experiments"),
+    ("studies",),
     ("experiment", "config"),
     ("trainer",),
     ("io",),

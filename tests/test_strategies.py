@@ -1,59 +1,33 @@
-"""Registry-driven: every registered strategy gets these tests by being registered."""
+"""Registry-driven: every registered strategy gets these tests by being registered.
+
+Each strategy compiles two trainers for the module, shared by the tests below: sphere at
+the default structure (the budget test, the no-recompile test, the params sweep) and a
+task that poisons a third of the fitness values (the chunking and non-finite tests).
+"""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from evojax_swarm import Trainer, make_strategy, make_task
+from evojax_swarm import STRATEGIES, Trainer, make_strategy, make_task
 from evojax_swarm.tasks.base import Evaluation, Evaluator
 from evojax_swarm.tasks.functions import sphere
+
+STRATEGY_NAMES = sorted(STRATEGIES)
 
 # A fixed budget of candidate evaluations, the same for every strategy.
 BUDGET = 4000
 
 
-def test_every_strategy_improves_sphere_tenfold(strategy_name):
-    strategy = make_strategy(strategy_name, dim=10)
-    task = make_task("sphere", dim=10)
-    trainer = Trainer(strategy, task, chunk=10)
+@pytest.fixture(scope="module", params=STRATEGY_NAMES)
+def sphere_run(request):
+    """The budget run on sphere: (name, trainer, final state, history), compiled once."""
+    strategy = make_strategy(request.param, dim=10)
+    trainer = Trainer(strategy, make_task("sphere", dim=10), chunk=10)
     n = trainer.generations_for_budget(BUDGET)
     state, hist = trainer.run(trainer.init(jax.random.key(0)), n)
-    assert int(state.evaluations) <= BUDGET
-    initial = -float(hist["best/true"][0])  # sphere value of the first generation's best
-    theta, _ = trainer.best(state)
-    final = float(sphere(jnp.asarray(theta)))
-    assert initial > 0
-    assert final <= initial / 10, (strategy_name, initial, final)
-
-
-def test_generation_traced_once_across_chunks(strategy_name):
-    strategy = make_strategy(strategy_name, dim=4)
-    trainer = Trainer(strategy, make_task("sphere", dim=4), chunk=4)
-    state = trainer.init(jax.random.key(1))
-    state, h1 = trainer.run(state, 8)  # two full chunks
-    state, h2 = trainer.run(state, 3)  # a shorter last chunk reuses the executable
-    assert trainer.trace_count == 1
-    assert trainer.compiled_chunks == 1
-    assert list(h1["generation"]) == list(range(1, 9))
-    assert list(h2["generation"]) == [9, 10, 11]
-    per_gen = strategy.evals_per_generation
-    assert int(state.evaluations) == 11 * per_gen
-
-
-def test_chunking_does_not_change_results(strategy_name):
-    strategy = make_strategy(strategy_name, dim=3)
-    task = make_task("rastrigin", dim=3, noise_std=0.5)
-    a = Trainer(strategy, task, chunk=6, n_trials=2)
-    b = Trainer(strategy, task, chunk=4, n_trials=2)
-    sa, ha = a.run(a.init(jax.random.key(3)), 12)
-    sb, hb = b.run(b.init(jax.random.key(3)), 12)
-    for k in ha:
-        np.testing.assert_array_equal(ha[k], hb[k], err_msg=k)
-    for x, y in zip(jax.tree.leaves(sa), jax.tree.leaves(sb)):
-        if jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key):
-            x, y = jax.random.key_data(x), jax.random.key_data(y)
-        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    return request.param, trainer, state, hist
 
 
 class _Poisoned(Evaluator):
@@ -70,9 +44,62 @@ class _Poisoned(Evaluator):
         return Evaluation(fitness=f, components={})
 
 
-def test_nonfinite_fitness_never_becomes_best(strategy_name):
-    strategy = make_strategy(strategy_name, dim=5)
-    trainer = Trainer(strategy, _Poisoned(), chunk=5)
+@pytest.fixture(scope="module", params=STRATEGY_NAMES)
+def poisoned(request):
+    """A trainer on the poisoned task, two trials per candidate (the trial keys matter)."""
+    return Trainer(make_strategy(request.param, dim=5), _Poisoned(), chunk=4, n_trials=2)
+
+
+def test_every_strategy_improves_sphere_tenfold(sphere_run):
+    name, trainer, state, hist = sphere_run
+    assert int(state.evaluations) <= BUDGET
+    initial = -float(hist["best/true"][0])  # sphere value of the first generation's best
+    theta, _ = trainer.best(state)
+    final = float(sphere(jnp.asarray(theta)))
+    assert initial > 0
+    assert final <= initial / 10, (name, initial, final)
+
+
+def test_generation_traced_once_across_chunks(sphere_run):
+    _, trainer, state, hist = sphere_run
+    n = len(hist["generation"])
+    assert n >= 2 * trainer.chunk  # the budget run went through several full chunks
+    state, more = trainer.run(state, 3)  # a shorter last chunk reuses the executable
+    assert trainer.trace_count == 1
+    assert trainer.compiled_chunks == 1
+    assert list(hist["generation"]) == list(range(1, n + 1))
+    assert list(more["generation"]) == [n + 1, n + 2, n + 3]
+    assert int(state.evaluations) == (n + 3) * trainer.strategy.evals_per_generation
+
+
+def test_params_are_traced_not_baked(sphere_run):
+    """A sweep over tunable numbers is a vmap: params are arguments, not constants."""
+    _, trainer, _, _ = sphere_run
+    state = trainer.init(jax.random.key(0))
+    leaves, treedef = jax.tree.flatten(trainer.params)
+    stacked = jax.tree.unflatten(treedef, [jnp.stack([jnp.asarray(x)] * 2) for x in leaves])
+    out = jax.jit(jax.vmap(lambda p: trainer._generation(state, p)[1]["fitness_mean"]))(stacked)
+    assert out.shape == (2,)
+    np.testing.assert_allclose(out[0], out[1])
+
+
+def test_chunking_does_not_change_results(poisoned):
+    """12 generations as chunks of 4, 4, 4 and as 4, 1 | 4, 3 (two calls): bit for bit."""
+    trainer = poisoned
+    sa, ha = trainer.run(trainer.init(jax.random.key(3)), 12)
+    sb, hb1 = trainer.run(trainer.init(jax.random.key(3)), 5)
+    sb, hb2 = trainer.run(sb, 7)
+    assert trainer.compiled_chunks == 1
+    for k in ha:
+        np.testing.assert_array_equal(ha[k], np.concatenate([hb1[k], hb2[k]]), err_msg=k)
+    for x, y in zip(jax.tree.leaves(sa), jax.tree.leaves(sb)):
+        if jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key):
+            x, y = jax.random.key_data(x), jax.random.key_data(y)
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_nonfinite_fitness_never_becomes_best(poisoned):
+    trainer = poisoned
     state, hist = trainer.run(trainer.init(jax.random.key(2)), 10)
     assert hist["n_nonfinite"].sum() > 0
     assert np.all(np.isfinite(hist["best_so_far"]))
@@ -83,15 +110,3 @@ def test_nonfinite_fitness_never_becomes_best(strategy_name):
     for leaf in jax.tree.leaves(state.strategy_state):
         if jnp.issubdtype(leaf.dtype, jnp.floating):
             assert not np.any(np.isnan(np.asarray(leaf))), "NaN in the strategy state"
-
-
-def test_params_are_traced_not_baked(strategy_name):
-    """A sweep over tunable numbers is a vmap: params are arguments, not constants."""
-    strategy = make_strategy(strategy_name, dim=3)
-    trainer = Trainer(strategy, make_task("sphere", dim=3), chunk=2)
-    state = trainer.init(jax.random.key(0))
-    leaves, treedef = jax.tree.flatten(trainer.params)
-    stacked = jax.tree.unflatten(treedef, [jnp.stack([jnp.asarray(x)] * 2) for x in leaves])
-    out = jax.vmap(lambda p: trainer._generation(state, p)[1]["fitness_mean"])(stacked)
-    assert out.shape == (2,)
-    np.testing.assert_allclose(out[0], out[1])

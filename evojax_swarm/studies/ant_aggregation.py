@@ -21,16 +21,19 @@ post-evaluation episodes")
     that neither of ours makes.
 Fig. 5
     the first post-evaluation episode of the replications with F > AvgF + StdF (the
-    paper's choice; the best one if none is), recorded (``tracks.npz``, ``tracks.png``).
+    paper's choice; the best one if none is), recorded (``tracks.npz``, ``tracks.png``;
+    not in the ``quick`` profile, where it would be one more MJX compile).
 
 Claims (§5, Figs. 2, 3, 5): the post-evaluated fitness (1769.389, std 419.417 over 30
 replications) and the share of replications over the average; what makes it up (mostly P,
 D of no account, S almost none, J about -0.25 per step); that locomotion evolves; and
 Fig. 5's "the agents generally move towards the target" and "the pressure to aggregate does
-not emerge". The thresholds of the qualitative claims are ours and stated in each claim's
-quantity. ``measure`` reads the run directories and, through the converter of
-:mod:`.ant_aggregation_common`, the runs committed before the one run loop
-(``benchmarks/results/mjx_ants_gpu_h100/paper/``: ``post_paper.jsonl`` ...).
+not emerge", measured on every post-evaluation episode (the task's unscored ``on_course``
+and ``spread``), not only on the drawn ones. The thresholds of the qualitative claims are
+ours and stated in each claim's quantity. ``measure`` reads the run directories and, through
+the converter of :mod:`.ant_aggregation_common`, the runs committed before the one run loop
+(``benchmarks/results/mjx_ants_gpu_h100/paper/``: ``post_paper.jsonl`` ...; they predate
+``on_course`` and ``spread``, so Fig. 5's claims are read from their drawn episode).
 
 What the paper leaves unstated and the task or scenario assumes (the cross's 2 m spacing,
 the fall height, P in metres per second, the solver) is listed in
@@ -58,6 +61,7 @@ from evojax_swarm.studies.ant_aggregation_common import (
     read_run,
     record_tracks,
     spread_ratio,
+    start_spread,
     write_tracks,
 )
 from evojax_swarm.studies.base import Claim, Profile, Sample, Study, StudyContext, register_study
@@ -117,15 +121,16 @@ CLAIMS: tuple[Claim, ...] = (
           test="greater", threshold=2.0),
     Claim(id="004.fig5_toward_target", source="§5, Fig. 5",
           statement="the agents generally move towards the target regardless of the behavior of their mates",
-          quantity="cosine between each ant's displacement over a drawn post-evaluation episode and its bearing to "
-                   "the target, mean over the ants, per drawn replication (Fig. 5's: F > AvgF + StdF); threshold "
-                   "(ours): within 60 degrees",
+          quantity="cosine between each ant's displacement over a post-evaluation episode and the target's bearing "
+                   "from its start, mean over the ants and episodes (the task's on_course), per replication; "
+                   "threshold (ours): within 60 degrees",
           test="greater", threshold=0.5),
     Claim(id="004.fig5_no_aggregation", source="§5, Fig. 5",
           statement="the robots usually move by maintaining the initial cross formation; the pressure to aggregate "
                     "does not emerge throughout the episode",
-          quantity="mean distance between two ants at the end of a drawn post-evaluation episode over that at its "
-                   "start, per drawn replication (Fig. 5's); threshold (ours): shrinks by less than 10%",
+          quantity="mean distance between two ants at the end of a post-evaluation episode over that on the start "
+                   "cross (2.73 m), mean over the episodes, per replication; threshold (ours): shrinks by less "
+                   "than 10%",
           test="greater", threshold=0.9),
 )  # fmt: skip
 
@@ -135,6 +140,8 @@ PROFILE_EXTRA: dict[str, tuple[str, ...]] = {"default": ("budget_s=4800",)}
 
 #: at most this many replications drawn in Fig. 5 (the paper draws 4)
 FIG5_MAX = 6
+#: profiles that record no episodes for Fig. 5 (one more MJX compile; the claims read the post-evaluation)
+NO_TRACKS = ("quick",)
 
 
 def _extra(ctx: StudyContext) -> tuple[str, ...]:
@@ -161,13 +168,14 @@ def run(ctx: StudyContext) -> None:
     if ant is None or not ant.post:
         return
     f = ant.post_values("post_fitness_mean")
-    chosen = fig5_replications(f)
-    genomes = np.atleast_2d(np.load(run_dir / "post_genome.npy"))[chosen]
-    task = experiment.build(load_study_scenario(ctx, SCENARIO, extra)).task
     head = ant.post[0]
-    tracks = record_tracks(task, genomes, chosen, head["seed"], head["episodes"])
-    write_tracks(out / TRACKS, tracks)
-    ant = dataclasses.replace(ant, tracks=tracks)
+    chosen = fig5_replications(f)
+    if ctx.profile not in NO_TRACKS:
+        genomes = np.atleast_2d(np.load(run_dir / "post_genome.npy"))[chosen]
+        task = experiment.build(load_study_scenario(ctx, SCENARIO, extra)).task
+        tracks = record_tracks(task, genomes, chosen, head["seed"], head["episodes"])
+        write_tracks(out / TRACKS, tracks)
+        ant = dataclasses.replace(ant, tracks=tracks)
     write_outputs(out, ant)
     ctx.progress(f"post-evaluation ({head['genome']} genome, {head['episodes']} episodes): F {np.mean(f):.4g} "
                  f"over {f.size} replications (paper {AVG_F} +- {STD_F}); Fig. 5: replications {chosen.tolist()}")
@@ -221,15 +229,20 @@ def measure(out_dir: Path) -> dict[str, Sample]:
         speed = ant.post_values("post_P") / post_steps
         samples["004.locomotion_evolves"] = Sample(speed / start, "replications",
                                                    note=f"{np.mean(speed):.3g} m/s against {np.mean(start):.3g} m/s")
-    if ant.tracks is not None:
+    on_course, spread = ant.post_values("post_on_course"), ant.post_values("post_spread")
+    progress = ant.config["task"].get("progress", "displacement")
+    reads = f"P rewards {'progress towards the target' if progress == 'target' else 'displacement in any direction'}"
+    if np.isfinite(on_course).all() and np.isfinite(spread).all():
+        samples["004.fig5_toward_target"] = Sample(on_course, "replications", note=reads)
+        samples["004.fig5_no_aggregation"] = Sample(spread / start_spread(ant.config["task"]), "replications",
+                                                    note=f"spread at the end {np.mean(spread):.3g} m")
+    elif ant.tracks is not None:  # a run from before on_course and spread were logged: its drawn episode
         episodes = [ant.tracks.episode(i)[0] for i in range(len(ant.tracks.replication))]
-        progress = ant.config["task"].get("progress", "displacement")
-        which = f"replications {ant.tracks.replication.tolist()}"
+        drawn = f"the drawn episode of replications {ant.tracks.replication.tolist()} (tracks; not logged then)"
         samples["004.fig5_toward_target"] = Sample(
-            [heading_to_target(xy, ant.tracks.target) for xy in episodes], "drawn episodes",
-            note=f"{which}; P rewards {'progress towards the target' if progress == 'target' else 'displacement in any direction'}")
+            [heading_to_target(xy, ant.tracks.target) for xy in episodes], "drawn episodes", note=f"{drawn}; {reads}")
         samples["004.fig5_no_aggregation"] = Sample([spread_ratio(xy) for xy in episodes], "drawn episodes",
-                                                    note=f"{which}, {np.mean([len(x) for x in episodes]):.0f} frames")
+                                                    note=f"{drawn}, {np.mean([len(x) for x in episodes]):.0f} frames")
     return samples
 
 
@@ -241,7 +254,7 @@ def write_outputs(out_dir: Path, ant: AntRun) -> None:
     f = ant.post_values("post_fitness_mean")
     fc = ant.post_values("post_fitness_mean", ant.post_center) if ant.post_center else np.full_like(f, np.nan)
     steps = ant.post_values("post_steps")
-    cols = ("P", "D", "S", "J", "steps", "fallen", "travel", "spread")
+    cols = ("P", "D", "S", "J", "steps", "fallen", "travel", "spread", "on_course")
     rows = [[int(r["replication"]), float(f[i]), float(fc[i]), *(float(ant.post_values(f"post_{c}")[i]) for c in cols),
              float(ant.post_values("post_J")[i] / steps[i]), float(r["fitness_during_evolution"])]
             for i, r in enumerate(ant.post)]  # fmt: skip
@@ -254,7 +267,8 @@ def write_outputs(out_dir: Path, ant: AntRun) -> None:
         f"{head['generation']}: F {f.mean():.4g} +- {std:.3g} over {f.size} replications (best {f.max():.4g}, worst "
         f"{f.min():.4g}); the paper (30 replications, 5e7 evaluation steps): {AVG_F} +- {STD_F} (best {BEST_F}, "
         f"worst {WORST_F}). Components are per-ant sums over an episode; travel: how far the swarm's centre got; "
-        f"spread: the mean distance between two ants where the episode ended (2.73 m on the start cross). "
+        f"spread: the mean distance between two ants where the episode ended (2.73 m on the start cross); "
+        f"on_course: the cosine between an ant's course and the target's bearing, mean over the ants. "
         f"Read from {ant.source}.\n")  # fmt: skip
     fig, (ax2, ax3) = figure(2, 6.0, 4.0)
     reps = np.arange(1, f.size + 1)
@@ -299,9 +313,10 @@ STUDY = register_study(Study(
              "posteval.md", "posteval.png (Figs. 2, 3)", "components.png", "tracks.npz", "tracks.png (Fig. 5)"),
     profiles={
         "quick": Profile("CI-sized: 1 replication x 2 generations of one pair on 5-step episodes (one physics step "
-                         "a control step), 1 post-evaluation episode; its cost is three MJX compiles"),
-        "default": Profile("a CPU: 1 replication, eq. 6, stopped after 4800 s of wall clock (the committed run, "
-                           "mjx_ants_cpu/paper/, reached 80 generations); --resume goes on"),
+                         "a control step), 1 post-evaluation episode, no Fig. 5 recording; its cost is two MJX "
+                         "compiles (a generation, the post-evaluation)"),
+        "default": Profile("a CPU: 1 replication, eq. 6, stopped after 4800 s of wall clock (the protocol of the "
+                           "committed run, mjx_ants_cpu/paper/); --resume goes on"),
         "paper": Profile("Table 3: 30 replications, each stopped at 5e7 evaluation steps (a GPU)",
                          replications=N_REPLICATIONS),
     },

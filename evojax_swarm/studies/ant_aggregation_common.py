@@ -36,6 +36,7 @@ import numpy as np
 from evojax_swarm import config, experiment
 from evojax_swarm.io import checkpoint
 from evojax_swarm.io import metrics as metrics_io
+from evojax_swarm.physics.mjx import ants as ants_lib
 from evojax_swarm.studies.base import StudyContext
 from evojax_swarm.studies.runner import load_study_scenario
 from evojax_swarm.tasks.ant_aggregation import AntAggregation, mean_pair_distance, torso_tracks
@@ -54,6 +55,7 @@ __all__ = [
     "write_tracks",
     "read_tracks",
     "heading_to_target",
+    "start_spread",
     "spread_ratio",
     "by_replication",
     "plot_generations",
@@ -62,8 +64,9 @@ __all__ = [
 
 #: the fitness components drawn and tabled (per-ant sums over an episode; G came with "formation")
 COMPONENTS = ("F", "P", "D", "D_wide", "G", "S", "J")
-#: logged, not scored: the swarm centre's travel, the mean pair distance where the episode ended
-GROUP = ("travel", "spread")
+#: logged, not scored: the swarm centre's travel, the mean pair distance where the episode ended,
+#: the ants' courses against the target's bearing (``on_course``, a cosine)
+GROUP = ("travel", "spread", "on_course")
 #: the key ``benchmarks/mjx_ants.py reproduce`` post-evaluated on (``jax.random.key(10_000)``)
 OLD_POST_SEED = 10_000
 
@@ -232,6 +235,12 @@ def heading_to_target(xy: np.ndarray, target: np.ndarray) -> float:
     norm = np.linalg.norm(moved, axis=1) * np.linalg.norm(to_target, axis=1)
     cos = np.sum(moved * to_target, axis=1) / np.where(norm > 0, norm, np.nan)
     return float(np.nanmean(cos)) if np.any(np.isfinite(cos)) else math.nan
+
+
+def start_spread(task_config: dict) -> float:
+    """The mean pair distance of the start formation a resolved ``[task]`` places the ants in (m)."""
+    xy = ants_lib.cross_formation(task_config.get("spacing", 2.0))[: task_config.get("n_agents", 5)]
+    return float(mean_pair_distance(xy))
 
 
 def spread_ratio(xy: np.ndarray) -> float:

@@ -22,18 +22,21 @@ README's ant sections) -- the names are those of the committed runs:
   ``wide``, its blind control.
 
 Profiles choose the variants: ``quick`` runs ``mates`` and ``wide`` (the pair the claim
-needs) at the scenarios' quick size, without drawn episodes (an MJX compile each; the
-paper study's quick profile draws through the same code); ``default`` and ``paper`` run
-all eleven (``default``: one replication each, stopped after 4800 s of wall clock, as the
-committed CPU runs, ``benchmarks/results/mjx_ants_cpu/<variant>/``, were).
+needs) at the scenarios' quick size, with neither post-evaluation nor drawn episodes (each
+an MJX compile per variant; the paper study's quick profile runs both through the same
+code); ``default`` and ``paper`` run all eleven (``default``: one replication each, stopped
+after 4800 s of wall clock; the committed CPU runs, ``benchmarks/results/mjx_ants_cpu/<variant>/``,
+were stopped by budgets of 3500 to 7000 s).
 
 The claim: §6's "introducing communication mechanisms among the agents could potentially
 enhance the emergence of aggregation behavior", measured as how much farther apart blind
-ants end their post-evaluation episodes than ants with the mate sensor. The other variants
-test no statement of the paper; they are the comparison table and figures
-(``compare.md``, ``compare_components.png``, ``compare_tracks.png``). ``measure`` reads
-the run directories and, through the converter of :mod:`.ant_aggregation_common`, the
-committed runs of ``benchmarks/mjx_ants.py reproduce`` (``<variant>/post_<variant>.jsonl`` ...).
+ants end their episodes than ants with the mate sensor: the population's mean ``spread``
+over the last 10 generations of each evolution (every candidate's episode, so it needs no
+post-evaluation). The other variants test no statement of the paper; they are the
+comparison table and figures (``compare.md``, ``compare_components.png``,
+``compare_tracks.png``). ``measure`` reads the run directories and, through the converter of
+:mod:`.ant_aggregation_common`, the committed runs of ``benchmarks/mjx_ants.py reproduce``
+(``<variant>/generations_<variant>.jsonl`` ...).
 """
 
 from __future__ import annotations
@@ -76,17 +79,21 @@ VARIANTS: dict[str, str] = {
 #: which variants a profile runs
 PROFILE_VARIANTS: dict[str, tuple[str, ...]] = {"quick": ("mates", "wide"), "default": tuple(VARIANTS),
                                                 "paper": tuple(VARIANTS)}  # fmt: skip
-#: the study's own overrides per profile (on top of each scenario's profile)
-PROFILE_EXTRA: dict[str, tuple[str, ...]] = {"default": ("budget_s=4800",)}
+#: the study's own overrides per profile (on top of each scenario's profile); quick: no
+#: post-evaluation (one more MJX compile per variant; the claim reads the evolution)
+PROFILE_EXTRA: dict[str, tuple[str, ...]] = {"default": ("budget_s=4800",), "quick": ("post.episodes=0",)}
 #: profiles that record no episodes (tracks_<variant>.npz): each is one more MJX compile per variant
 NO_TRACKS = ("quick",)
+#: the claim's spread: the population's mean over this many last generations
+LAST_GENERATIONS = 10
 
 CLAIMS: tuple[Claim, ...] = (
     Claim(id="004.s6_communication", source="§6",
           statement="introducing communication mechanisms among the agents could potentially enhance the emergence "
                     "of aggregation behavior (a conjecture; tested with a mate sensor of ours)",
-          quantity="post-evaluated spread at the end of the episodes (mean distance between two ants) without the "
-                   "mate sensor ('wide') over with it ('mates'), per replication (paired by index)",
+          quantity=f"the population's mean spread at the end of its episodes (mean distance between two ants) over "
+                   f"the last {LAST_GENERATIONS} generations, without the mate sensor ('wide') over with it "
+                   f"('mates'), per replication (paired by index)",
           test="greater", threshold=1.0),
 )  # fmt: skip
 
@@ -99,7 +106,10 @@ def run(ctx: StudyContext) -> None:
         scenario = VARIANTS[variant]
         run_dir = run_scenario(quiet, scenario, sub=variant, extra=extra)
         ant = read(ctx.out_dir, variant)
-        if ant is None or not ant.post or ctx.profile in NO_TRACKS:
+        if ant is None:
+            continue
+        plot_generations(ant.metrics, ctx.out_dir / f"components_{variant}.png", f"{variant} fitness")
+        if not ant.post or ctx.profile in NO_TRACKS:
             continue
         f = ant.post_values("post_fitness_mean")
         best = int(np.argmax(f))
@@ -119,21 +129,35 @@ def read(out_dir: Path, variant: str) -> AntRun | None:
                     tracks=out_dir / f"tracks_{variant}.npz")  # fmt: skip
 
 
+def last_spread(ant: AntRun, last: int = LAST_GENERATIONS) -> np.ndarray:
+    """f64[R]: each replication's population mean ``spread`` over its ``last`` generations."""
+    gens, table = by_replication(ant.metrics, "mean/spread")
+    with warnings.catch_warnings():  # a run from before spread was logged: all NaN
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmean(table[:, -last:], axis=1)
+
+
 def measure(out_dir: Path) -> dict[str, Sample]:
-    """The claim from ``mates/post.jsonl`` and ``wide/post.jsonl`` (or the committed
-    ``mates/post_mates.jsonl`` and ``wide/post_wide.jsonl``)."""
+    """The claim from ``mates/metrics.jsonl`` and ``wide/metrics.jsonl`` (or the committed
+    ``mates/generations_mates.jsonl`` and ``wide/generations_wide.jsonl``)."""
     mates, wide = read(out_dir, "mates"), read(out_dir, "wide")
-    if mates is None or wide is None or not mates.post or not wide.post:
+    if mates is None or wide is None:
         return {}
-    with_sensor, blind = mates.post_values("post_spread"), wide.post_values("post_spread")
+    with_sensor, blind = last_spread(mates), last_spread(wide)
     n = min(with_sensor.size, blind.size)
-    gens = f"generations {mates.post[0]['generation']} (mates) and {wide.post[0]['generation']} (wide)"
+    gens = f"generations {mates.last_rows()[0]['generation']} (mates) and {wide.last_rows()[0]['generation']} (wide)"
     return {"004.s6_communication": Sample(blind[:n] / with_sensor[:n], "replications",
                                            note=f"spread {np.nanmean(blind):.3g} m blind, {np.nanmean(with_sensor):.3g} m "
-                                                f"with the sensor, {gens}")}  # fmt: skip
+                                                f"with the sensor, up to {gens}")}  # fmt: skip
 
 
 # -- the comparison ------------------------------------------------------------------------
+def _mean(values: np.ndarray) -> float:
+    """The mean of the finite values, NaN (quietly) if there are none."""
+    finite = values[np.isfinite(values)]
+    return float(finite.mean()) if finite.size else math.nan
+
+
 def _spread(ant: AntRun) -> tuple[float, float]:
     """Mean pair distance at the first and the last live frame of the variant's drawn episode."""
     if ant.tracks is None:
@@ -176,10 +200,8 @@ def write_compare(out_dir: Path, prefix: Path, variants=tuple(VARIANTS)) -> list
             ax.grid(alpha=0.3)
         if ant.tracks is not None:
             runs[f"{v}: replication {int(ant.tracks.replication[0])}"] = ant.tracks.episode(0)
-        post = [float(np.nanmean(ant.post_values(f"post_{c}"))) if ant.post else math.nan
-                for c in COMPONENTS + ("steps",) + GROUP]  # fmt: skip
+        post = [_mean(ant.post_values(f"post_{c}")) for c in COMPONENTS + ("steps",) + GROUP]
         rows.append([v, len(steps), gens[-1], float(np.nanmean(steps[:, -1])), *post, *_spread(ant)])
-        plot_generations(ant.metrics, prefix.parent / f"components_{v}.png", f"{v} fitness")
     axes[0].legend(fontsize=7)
     fig.suptitle("fitness components of each variant (mean over replications)", fontsize=9)
     fig.tight_layout()
@@ -187,12 +209,14 @@ def write_compare(out_dir: Path, prefix: Path, variants=tuple(VARIANTS)) -> list
     if runs:
         plot_tracks(runs, f"{prefix}_tracks.png")
     header = ["variant", "replications", "generations", "evaluation steps", *(f"post {c}" for c in COMPONENTS),
-              "post steps", "post travel (m)", "post spread (m)", "spread at start (m)", "spread at end (m)"]
+              "post steps", "post travel (m)", "post spread (m)", "post on_course", "spread at start (m)",
+              "spread at end (m)"]
     table = markdown_table(header, rows)
     Path(f"{prefix}.md").write_text(
         f"Post-evaluation means over replications ({out_dir}); per-ant sums over an episode. Post travel: how far "
-        f"the swarm's centre got; post spread: the mean distance between two ants where the episode ended (–: a "
-        f"run from before they were logged). Spread at start / end: the same in the drawn episode "
+        f"the swarm's centre got; post spread: the mean distance between two ants where the episode ended; post "
+        f"on_course: the cosine between an ant's course and the target's bearing (–: a run from before they were "
+        f"logged, or none post-evaluated). Spread at start / end: the same in the drawn episode "
         f"(tracks_<variant>.npz), at its first and last live frame (the 2 m start cross: 2.73 m; eq. 5's target: "
         f"1.5 m).\n\n{table}\n")  # fmt: skip
     return list(found)
@@ -208,14 +232,14 @@ STUDY = register_study(Study(
     scenarios=tuple(VARIANTS.values()),
     replications="each scenario's own (1) for default and quick; paper: each scenario's paper profile (30)",
     post_evaluation="each replication's best sample over 3 fresh episodes (each scenario's [post], key(seed + 1)); "
-                    "the best post-evaluated replication's first episode recorded",
+                    "the best post-evaluated replication's first episode recorded; neither in quick",
     outputs=("<variant>/ (a run directory of the one run loop per variant)", "tracks_<variant>.npz",
              "components_<variant>.png", "compare.md", "compare_components.png", "compare_tracks.png"),
     profiles={
         "quick": Profile("CI-sized: mates and wide, 1 replication x 2 generations of one pair on 5-step episodes, "
-                         "1 post-evaluation episode, no drawn episodes"),
+                         "no post-evaluation, no drawn episodes; its cost is two MJX compiles"),
         "default": Profile("a CPU: all eleven variants, 1 replication each, each stopped after 4800 s of wall "
-                           "clock (as the committed runs in mjx_ants_cpu/); --resume goes on"),
+                           "clock (the committed runs in mjx_ants_cpu/: 3500 to 7000 s); --resume goes on"),
         "paper": Profile("all eleven at Table 3's protocol: 30 replications, 5e7 evaluation steps each (a GPU)"),
     },
     run=run,

@@ -404,10 +404,11 @@ def _plot_generalization(path: Path, records: list[dict], paths: dict) -> None:
 
 
 # -- the semi-rigid sweep ------------------------------------------------------------------
-def semirigid_sweep(out_dir: Path, base_task, theta: np.ndarray, condition: dict, pivot_ranges: list[float],
-                    n_trials: int, n_steps: int, seed: int, progress=print, resume: bool = False) -> list[dict]:
-    """Table IV's condition with each pivot range (degrees either way; >= 180: a free
-    pivot), the trials of :func:`generalize`: ``semirigid_sweep.{jsonl,png}``."""
+def semirigid_sweep(out_dir: Path, base_task, theta: np.ndarray, name: str, condition: dict,
+                    pivot_ranges: list[float], n_trials: int, n_steps: int, seed: int, progress=print,
+                    resume: bool = False) -> list[dict]:
+    """Table IV's condition (``name``: task fields ``condition``) with each pivot range (degrees
+    either way; >= 180: a free pivot), the trials of :func:`generalize`: ``semirigid_sweep.{jsonl,png}``."""
     out_dir = Path(out_dir)
     path = out_dir / "semirigid_sweep.jsonl"
     old = {r["pivot_range_deg"]: r for r in read_jsonl(path) if resume and _same_run(r, theta, n_trials, n_steps)}
@@ -422,7 +423,7 @@ def semirigid_sweep(out_dir: Path, base_task, theta: np.ndarray, condition: dict
         wall = time.perf_counter() - t
         trials = trial_measures(task, fitness, comps, traj)
         summary = _summary(task, trials)
-        rec = {"condition": "line 4, semi-rigid", "pivot_range_deg": float(pivot),
+        rec = {"condition": name, "pivot_range_deg": float(pivot),
                "model": "free pivot (connect equalities + turret contacts)" if pivot >= 180 else "limited hinge tree",
                **{k: summary[k] for k in ("n_trials", "n_steps", "seconds", "avg_cm", "std_cm", "se_cm", "ratio",
                                           "rot_eq", "not_converged", "convergence_s")},
@@ -514,7 +515,8 @@ def run(ctx: StudyContext) -> None:
                    resume=ctx.resume, **sizes)  # fmt: skip
     sweep = params["semirigid_sweep"]
     if sweep["pivot_ranges"]:
-        semirigid_sweep(out, base, theta, params["conditions"][sweep["condition"]], list(sweep["pivot_ranges"]),
+        name = sweep["condition"]
+        semirigid_sweep(out, base, theta, name, params["conditions"][name], list(sweep["pivot_ranges"]),
                         progress=ctx.progress, resume=ctx.resume, **sizes)  # fmt: skip
 
 

@@ -102,10 +102,13 @@ noise), so one cloned controller can steer their courses together.
 
 Every component is returned on its own (``components``: F, P, D, S, J, D_wide, G, PD,
 PG, steps, fallen; means over the ants of episode sums), so the trainer logs them per
-generation (``mean/P`` ...). Besides them, ``finalize`` logs two numbers that are not
+generation (``mean/P`` ...). Besides them, ``finalize`` logs three numbers that are not
 scored: ``travel``, how far the swarm's centre got from where it started (a walk, not a
-shuffle on the spot), and ``spread``, the mean distance between two ants where the
-episode ended (2.73 m on the start cross; aggregated ants are nearer).
+shuffle on the spot); ``spread``, the mean distance between two ants where the episode
+ended (2.73 m on the start cross; aggregated ants are nearer); and ``on_course``, the
+cosine between each ant's displacement over the episode and the bearing of the target
+from its start, mean over the ants (1: every ant went straight at the target; Fig. 5's
+"the agents generally move towards the target").
 
 Runs, results and the history of these variants: ``benchmarks/results/ANTS_HISTORY.md``.
 """
@@ -427,7 +430,17 @@ class AntAggregation(EpisodeTask):
         # and the ants' mean pairwise distance where the episode ended (together or scattered)
         components["travel"] = jnp.linalg.norm(jnp.mean(world.xy - world.xy0, axis=0))[None]
         components["spread"] = mean_pair_distance(world.xy)[None]
+        components["on_course"] = jnp.mean(self.course_to_target(world.xy0, world.xy))[None]
         return components["F"], components
+
+    def course_to_target(self, xy0: Array, xy: Array) -> Array:
+        """f32[n]: the cosine between each ant's course (its displacement from ``xy0`` to ``xy``,
+        f32[n, 2] each) and the bearing of the target from where it started (0 for an ant that
+        did not move)."""
+        moved = xy - xy0
+        to_target = jnp.asarray(self.target, jnp.float32) - xy0
+        norm = jnp.linalg.norm(moved, axis=1) * jnp.linalg.norm(to_target, axis=1)
+        return jnp.where(norm > 0, jnp.sum(moved * to_target, axis=1) / jnp.where(norm > 0, norm, 1.0), 0.0)
 
     # -- pictures -------------------------------------------------------------------
     def record(self, key: Array, theta: Array) -> dict[str, np.ndarray]:
