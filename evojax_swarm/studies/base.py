@@ -266,6 +266,8 @@ def fidelity_rows(study: Study, samples: dict[str, Sample], *, profile: str, com
     rows = []
     for claim in study.claims:
         sample = samples.get(claim.id)
+        if sample is not None and not any(math.isfinite(v) for v in sample.values):
+            sample = None  # nothing finite was measured: the claim was not run
         row = {"study": study.name, "claim": claim.id, "seed": claim.seed, "source": claim.source,
                "statement": claim.statement, "quantity": claim.quantity, "paper": claim.paper,
                "paper_range": list(claim.spread) if claim.spread else None, "test": claim.test,
