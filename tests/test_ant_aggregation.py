@@ -513,15 +513,16 @@ def test_the_benchmark_keeps_only_speed():
 def test_staged_scenario_switches_fitness_and_forgets_best(tmp_path):
     """The staged scenario scores its first generation with eq. 6 and the next with its own
     fitness (formation_cap), from the same ES state; the first stage's best-so-far is forgotten."""
+    # 50 steps (0.2 s): long enough for the ants to move, so that the narrow gate bites
     exp = build(load_scenario("ant_aggregation_staged", profile="quick",
-                              overrides=[*QUICK, "task.kernel_width=1e-6", "post.episodes=0"]))  # fmt: skip
+                              overrides=[*QUICK, "task.n_steps=50", "task.kernel_width=1e-6", "post.episodes=0"]))
     experiment.run(exp, tmp_path, draw=False)
     rows = read_metrics(tmp_path / "metrics.jsonl")
     assert [r["stage"] for r in rows] == [0, 1]
     b0, b1 = ({k[5:]: v for k, v in r.items() if k.startswith("best/")} for r in rows)
     assert b0["F"] == pytest.approx(b0["P"] + b0["D"] + b0["S"] + b0["J"], rel=1e-5)  # eq. 6
     assert b1["F"] == pytest.approx(b1["PG"] + b1["S"] + b1["J"], rel=1e-5)  # formation_cap
-    assert b1["PG"] < 0.9 * b1["P"]  # the narrow gate bites even in 5 steps: the stages differ
+    assert b1["PG"] < 0.9 * b1["P"]  # the narrow gate bites: the stages differ
     assert rows[1]["best_so_far"] == rows[1]["fitness_best"] < rows[0]["best_so_far"]
     assert not (tmp_path / "post.jsonl").exists()  # post.episodes = 0
 

@@ -1,14 +1,19 @@
-"""The coordinated-motion task (Baldassarre et al. 2006) through the trainer, compiled once."""
+"""The coordinated-motion task (Baldassarre et al. 2006): structure, motor commands, front inversion.
+
+One compiled generation through the trainer, and no recompile on the second, is
+tests/test_tasks.py's (every registered task, from its quick scenario); the trainer's
+episode of several genomes, its fitness bounds (eq. 3) and its recording are
+tests/test_replay.py's.
+"""
 
 import math
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import evojax_swarm.tasks.coordinated_motion  # noqa: F401  (registers the task)
-from evojax_swarm.experiment import apply_overrides, build, load_scenario
+from evojax_swarm.experiment import build, load_scenario
 from evojax_swarm.tasks import TASKS, make_task
 from evojax_swarm.tasks.coordinated_motion import CoordinatedMotion
 
@@ -48,25 +53,6 @@ def test_scenario_is_the_papers_ga():
     assert math.isclose(float(exp.trainer.params.mutation_rate), 0.03, rel_tol=1e-6)
     assert exp.trainer.n_trials == 5 and exp.config["generations"] == 100
     assert exp.task.n_steps == 150 and exp.task.n_agents == 4 and exp.task.formation == "line"
-
-
-def test_one_generation_compiles_once():
-    raw = apply_overrides(
-        load_scenario("coordinated_motion"),
-        ["strategy.pop_size=20", "strategy.n_parents=4", "task.n_steps=3", "trainer.n_trials=2", "chunk=1"],
-    )
-    exp = build(raw)
-    trainer = exp.trainer
-    state = trainer.init(jax.random.key(0))
-    state, h1 = trainer.run(state, 1)
-    state, h2 = trainer.run(state, 2)
-    assert trainer.compiled_chunks == 1
-    assert int(state.generation) == 3 and int(state.episodes) == 3 * 20 * 2
-    for h in (h1, h2):
-        assert np.all(np.isfinite(h["fitness_best"])) and np.all(h["n_nonfinite"] == 0)
-        assert np.all(h["fitness_best"] >= h["fitness_mean"]) and np.all(h["fitness_worst"] >= 0)
-        assert np.all(h["fitness_best"] < 1.2)  # no s-bot outruns D_M
-        assert np.all(h["mean/distance"] >= 0)
 
 
 def test_front_inversion_triggers_once_per_excursion():

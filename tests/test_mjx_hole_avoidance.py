@@ -1,8 +1,10 @@
-"""The hole-avoidance task (Trianni, Nolfi & Dorigo 2006): sensors, falls, zones, one generation.
+"""The hole-avoidance task (Trianni, Nolfi & Dorigo 2006): sensors, falls, zones, a recorded trial.
 
 Geometry is checked on hand-set poses (``mjx.kinematics`` only, cheap to compile);
-the physics is compiled once, through the Trainer, with one physics step per
-control step and a few control steps (compile time does not depend on either).
+the physics is compiled once, for the recorded trials of the pictures test, with one
+physics step per control step and a few control steps (compile time does not depend
+on either). One compiled generation through the trainer, and no recompile on the
+second, is tests/test_tasks.py's (every registered task, from its quick scenario).
 """
 
 import dataclasses
@@ -31,6 +33,23 @@ def pose_data(task):
     return jax.jit(task.pose_data)
 
 
+@pytest.fixture(scope="module")
+def start(task):
+    """The world after ``reset``, once for the module; the geometry tests set its pose."""
+    return task.reset(jax.random.key(3))
+
+
+@pytest.fixture(scope="module")
+def observe(task):
+    return jax.jit(task.observe)
+
+
+@pytest.fixture(scope="module")
+def advance(task):
+    """One control step's bookkeeping on a pose set by hand (no physics)."""
+    return jax.jit(lambda w, d: task.advance(w, d, w.front, w.inversions, w.armed))
+
+
 def line_qpos(task, x, y, chain_yaw=0.0, headings=None):
     """qpos of the rigid line with its centre at (x, y), chain along ``chain_yaw``, chassis headings (world)."""
     sw = task.swarm
@@ -43,9 +62,9 @@ def line_qpos(task, x, y, chain_yaw=0.0, headings=None):
     return jnp.asarray(qpos)
 
 
-def e2_world(task, data, t=None):
-    world = task.reset(jax.random.key(0))
-    return dataclasses.replace(world, data=data, t=jnp.int32(task.e1_steps if t is None else t))
+def e2_world(task, start, data, t=None):
+    """``start`` with the pose ``data`` at control step ``t`` (default: the first of e2)."""
+    return dataclasses.replace(start, data=data, t=jnp.int32(task.e1_steps if t is None else t))
 
 
 def test_registered_with_the_paper_structure(task):
@@ -82,38 +101,38 @@ def test_scenario_is_the_papers_ga():
     assert (t.arena_size, t.hole_size, t.hole_offset, t.zone_size) == (3.0, 0.6, 0.6, 0.6)
 
 
-def test_ground_sensors_see_holes_in_the_right_sensor(task, pose_data):
+def test_ground_sensors_see_holes_in_the_right_sensor(task, pose_data, start, observe):
     # S-bot 3 (the +x end of the chain) at (0.28, 0.28), 2 cm from the corner of the
     # hole [0.3, 0.9]^2: only its front-left sensor (45°, 6 cm out) is over the hole.
     x3 = 0.28
     data = pose_data(line_qpos(task, x3 - 1.5 * SPACING, 0.28))
-    world = e2_world(task, data)
-    ground = np.asarray(task.observe(jax.random.key(1), world))[:, :4]
+    world = e2_world(task, start, data)
+    ground = np.asarray(observe(jax.random.key(1), world))[:, :4]
     expected = np.ones((4, 4))
     expected[3, 0] = 0.0
     np.testing.assert_array_equal(ground, expected)
     # The sensors turn with the chassis: heading +90° brings the front-right one (315°) over it.
     data = pose_data(line_qpos(task, x3 - 1.5 * SPACING, 0.28, headings=[0, 0, 0, math.pi / 2]))
-    ground = np.asarray(task.observe(jax.random.key(1), e2_world(task, data)))[:, :4]
+    ground = np.asarray(observe(jax.random.key(1), e2_world(task, start, data)))[:, :4]
     expected = np.ones((4, 4))
     expected[3, 3] = 0.0
     np.testing.assert_array_equal(ground, expected)
     # In e1 the floor is flat everywhere.
-    ground = np.asarray(task.observe(jax.random.key(1), e2_world(task, data, t=3)))[:, :4]
+    ground = np.asarray(observe(jax.random.key(1), e2_world(task, start, data, t=3)))[:, :4]
     np.testing.assert_array_equal(ground, 1.0)
     # The open border: s-bot 3 at x = 1.47, its two front sensors look beyond x = 1.5.
     data = pose_data(line_qpos(task, 1.47 - 1.5 * SPACING, 0.0))
-    ground = np.asarray(task.observe(jax.random.key(1), e2_world(task, data)))[:, :4]
+    ground = np.asarray(observe(jax.random.key(1), e2_world(task, start, data)))[:, :4]
     expected = np.ones((4, 4))
     expected[3, [0, 3]] = 0.0
     np.testing.assert_array_equal(ground, expected)
     # Noise stays within its band and within [0, 1].
     noisy = HoleAvoidance(ground_noise=0.05)
-    g = np.asarray(noisy.observe(jax.random.key(2), e2_world(noisy, data)))[:, :4]
+    g = np.asarray(jax.jit(noisy.observe)(jax.random.key(2), e2_world(noisy, start, data)))[:, :4]
     assert np.all((g >= 0) & (g <= 1)) and np.all(np.abs(g - expected) <= 0.05 + 1e-6) and np.any(g != expected)
 
 
-def test_fall_detection_and_freezing(task, pose_data):
+def test_fall_detection_and_freezing(task, pose_data, start, advance):
     centroid = HoleAvoidance(fall_rule="centroid")
     safe = pose_data(line_qpos(task, 0.28 - 1.5 * SPACING, 0.28))  # a sensor over the hole, no s-bot
     end_over = pose_data(line_qpos(task, 0.31 - 1.5 * SPACING, 0.31))  # s-bot 3's centre over the hole
@@ -127,8 +146,7 @@ def test_fall_detection_and_freezing(task, pose_data):
     assert [bool(sbot.fallen(d)) for d in (safe, end_over, deep, centre_over, off_arena)] == [False, True, True, True, True]
     assert [bool(centroid.fallen(d)) for d in (safe, end_over, deep, centre_over)] == [False, False, False, True]
 
-    advance = jax.jit(lambda w, d: task.advance(w, d, w.front, w.inversions, w.armed))
-    world = e2_world(task, safe)
+    world = e2_world(task, start, safe)
     world = advance(world, safe)
     assert bool(world.alive)
     world = advance(world, end_over)  # partly suspended: not a fall
@@ -139,13 +157,11 @@ def test_fall_detection_and_freezing(task, pose_data):
     assert not bool(frozen.alive) and int(frozen.t) == task.e1_steps + 4
     np.testing.assert_array_equal(np.asarray(frozen.data.qpos), np.asarray(deep.qpos))
     # In e1 there are no holes.
-    assert bool(advance(e2_world(task, safe, t=0), deep).alive)
+    assert bool(advance(e2_world(task, start, safe, t=0), deep).alive)
 
 
-def test_switch_from_e1_to_e2(task, pose_data):
-    advance = jax.jit(lambda w, d: task.advance(w, d, w.front, w.inversions, w.armed))
-    world = task.reset(jax.random.key(3))
-    world = dataclasses.replace(world, t=jnp.int32(task.e1_steps - 1), front=-jnp.ones(task.n_agents))
+def test_switch_from_e1_to_e2(task, pose_data, start, advance):
+    world = dataclasses.replace(start, t=jnp.int32(task.e1_steps - 1), front=-jnp.ones(task.n_agents))
     moved = pose_data(line_qpos(task, world.start[0] + 0.3, world.start[1] + 0.4))
     new = advance(world, moved)
     assert int(new.t) == task.e1_steps and bool(new.alive)
@@ -161,10 +177,10 @@ def test_switch_from_e1_to_e2(task, pose_data):
     assert math.isclose(np.linalg.norm(span), 3 * SPACING, rel_tol=1e-3)
 
 
-def test_zone_exploration_on_a_scripted_path(task):
+def test_zone_exploration_on_a_scripted_path(task, start):
     corners = [(-1.5, -1.5), (1.4999, 1.4999), (0.0, 0.0)]
     assert [int(zone_of(jnp.array(p), 1.5, 0.6, 5)[0]) for p in corners] == [0, 24, 12]
-    world = task.reset(jax.random.key(0))
+    world = start
     adr = int(task.swarm.root_qpos[0])
 
     def at(x, y, t, alive=True):
@@ -208,27 +224,6 @@ def test_zone_exploration_on_a_scripted_path(task):
 SHORT = ["task.e1_steps=2", "task.e2_steps=3", "task.control_dt=0.01", "chunk=1"]
 
 
-def test_one_generation_compiles_once():
-    raw = apply_overrides(
-        load_scenario("hole_avoidance"),
-        ["strategy.pop_size=6", "strategy.n_parents=2", "trainer.n_trials=2"] + SHORT,
-    )
-    exp = build(raw)
-    trainer = exp.trainer
-    state = trainer.init(jax.random.key(0))
-    state, h1 = trainer.run(state, 1)
-    state, h2 = trainer.run(state, 2)
-    assert trainer.compiled_chunks == 1 and trainer.trace_count == 1
-    assert int(state.generation) == 3 and int(state.episodes) == 3 * 6 * 2
-    for h in (h1, h2):
-        assert np.all(np.isfinite(h["fitness_best"])) and np.all(h["n_nonfinite"] == 0)
-        assert np.all(h["fitness_worst"] >= 0) and np.all(h["fitness_best"] <= 1)
-        # 3 cycles of 10 ms cannot reach a hole; the start zone is visited
-        np.testing.assert_allclose(h["mean/survival"], 1.0)
-        np.testing.assert_allclose(h["mean/exploration"], 1 / 25, rtol=1e-6)
-        assert np.all(h["mean/distance"] >= 0) and np.all(h["mean/f_e1"] <= 1)
-
-
 @pytest.mark.slow
 def test_post_evaluate_on_the_task():
     exp = build(apply_overrides(load_scenario("hole_avoidance"), SHORT))
@@ -249,12 +244,12 @@ def test_floor_distance():
     assert float(floor_distance(jnp.array([0.6, 0.6]), 1.5, 0.6, 0.0)) == 0.0  # no holes
 
 
-def test_zones_visited_by_any_sbot(task, pose_data):
+def test_zones_visited_by_any_sbot(task, pose_data, start):
     # The chain along x with its centre at x = 0.25: s-bots at x = 0.046, 0.182, 0.318, 0.454.
     data = pose_data(line_qpos(task, 0.25, 0.0))
     wide = HoleAvoidance(zone_rule="sbot")
     for t, expected in ((task, [12]), (wide, [12, 13])):
-        world = e2_world(t, data)
+        world = e2_world(t, start, data)
         score = jax.jit(t.score)(t.init_score(world), world, world, None)
         assert np.flatnonzero(np.asarray(score["visited"])).tolist() == expected
     with pytest.raises(ValueError, match="zone_rule"):
@@ -264,7 +259,8 @@ def test_zones_visited_by_any_sbot(task, pose_data):
 def test_pictures_split_the_sub_epochs(tmp_path, monkeypatch):
     from evojax_swarm.io import pictures, replay
 
-    short = HoleAvoidance(e1_steps=3, e2_steps=4)
+    # one physics step per control step: a cheaper compile, the same recording
+    short = HoleAvoidance(e1_steps=3, e2_steps=4, control_dt=0.01)
     drawn = {}
 
     def plot(recs, path, **kw):
@@ -282,3 +278,14 @@ def test_pictures_split_the_sub_epochs(tmp_path, monkeypatch):
     # the e2 panel starts from the fresh e2 pose at the arena centre
     np.testing.assert_allclose(recs[1].centre[0], 0.0, atol=1e-3)
     assert html.exists() and html.stat().st_size > 1000
+    # The recorded trials are the trainer's episodes (record_trial's fitness is evaluate's,
+    # tests/test_replay.py); from the same compiled episode, the fitness of a few genomes
+    # and its components stay in range.
+    rng = np.random.default_rng(0)
+    for genome in [theta] + [jnp.asarray(rng.uniform(-10, 10, short.dim), jnp.float32) for _ in range(3)]:
+        rec = short.record(jax.random.key(1), genome, n_trials=2)
+        assert np.all(np.isfinite(rec["fitness"])) and np.all((rec["fitness"] >= 0) & (rec["fitness"] <= 1))
+        # 7 cycles of 10 ms cannot reach a hole; the start zone is visited
+        np.testing.assert_allclose(rec["survival"], 1.0)
+        np.testing.assert_allclose(rec["exploration"], 1 / 25, rtol=1e-6)
+        assert np.all(rec["distance"] >= 0) and np.all(rec["f_e1"] <= 1)

@@ -3,9 +3,10 @@
 The task records the frames (``CoordinatedMotion.record_trial``); :mod:`evojax_swarm.io.pictures`
 turns them into a :class:`~evojax_swarm.io.replay.Recording`.
 
-One short coordinated-motion trial (10 control steps, every 2nd recorded) is
-compiled once for the module; the trainer's ``evaluate`` for the same key and
-genome is compiled beside it, in a thread, so the two XLA compiles overlap.
+One short coordinated-motion trial (10 control steps of one 10-ms physics step each,
+every 2nd recorded) is compiled once for the module; the trainer's ``evaluate`` for the
+same key and genome, and for a few random genomes, is compiled beside it, in a thread,
+so the two XLA compiles overlap.
 """
 
 import concurrent.futures
@@ -28,18 +29,25 @@ N_STEPS, EVERY = 10, 2
 THETA = np.array([-5, 5, 0, 5, 5, -5, 0, -5, 2.0, 2.0], np.float32)
 CHROMIUM = "/usr/bin/chromium"
 HOLES = [(0.3, -0.2, 0.5, 0.2)]  # (x_min, y_min, x_max, y_max)
+N_RANDOM = 7  # random genomes the trainer's episode is also evaluated on
 
 
 @pytest.fixture(scope="module")
 def trial():
-    task = CoordinatedMotion(n_steps=N_STEPS)
+    """(task, key, recording of THETA, the trainer's evaluation of THETA and N_RANDOM genomes)."""
+    # control_dt = physics_dt: one physics step per control step, so the compiled
+    # episode holds one MJX step instead of two (the substep loop and the sensing step)
+    task = CoordinatedMotion(n_steps=N_STEPS, control_dt=0.01)
     key = jax.random.key(3)
-    thetas = jnp.asarray(THETA)[None]
+    genomes = np.random.default_rng(0).uniform(-10.0, 10.0, (N_RANDOM, task.dim)).astype(np.float32)
+    thetas = jnp.asarray(np.concatenate([THETA[None], genomes]))[:, None]  # [1 + N_RANDOM, team of 1, dim]
+    keys = jnp.concatenate([key[None], jax.random.split(jax.random.key(4), N_RANDOM)])
+    evaluate = jax.jit(jax.vmap(task.evaluate))  # the trainer's episode, vmapped as the trainer does
     with concurrent.futures.ThreadPoolExecutor(1) as pool:
-        evaluate = pool.submit(lambda: jax.jit(task.evaluate).lower(key, thetas).compile())
+        compiled = pool.submit(lambda: evaluate.lower(keys, thetas).compile())
         (rec,) = pictures.sbot_recordings(task, task.record_trial(key, THETA, every=EVERY))
-        evaluation = evaluate.result()(key, thetas)
-    return task, key, rec, float(evaluation.fitness[0])
+        evaluation = compiled.result()(keys, thetas)
+    return task, key, rec, evaluation
 
 
 def test_record_shapes_and_times(trial):
@@ -56,11 +64,22 @@ def test_record_shapes_and_times(trial):
 
 
 def test_fitness_is_the_trainers(trial):
-    _, _, rec, fitness = trial
+    _, _, rec, evaluation = trial
+    fitness = float(evaluation.fitness[0, 0])
     assert rec.fitness > 0  # the genome moves
     np.testing.assert_allclose(rec.fitness, fitness, rtol=1e-5, atol=1e-7)
     # eq. 3's distance from the recomputed turret poses, against the task's own from qpos
     np.testing.assert_allclose(np.linalg.norm(rec.centre[-1] - rec.centre[0]), rec.components["distance"], atol=1e-5)
+
+
+def test_fitness_is_a_fraction_of_the_fastest_sbots_distance(trial):
+    """Eq. 3 on the trainer's episodes of THETA and random genomes: D / D_M, and no s-bot outruns D_M."""
+    task, _, _, evaluation = trial
+    fitness, distance = np.asarray(evaluation.fitness), np.asarray(evaluation.components["distance"])
+    assert fitness.shape == distance.shape == (1 + N_RANDOM, 1)
+    assert np.all(np.isfinite(fitness)) and np.all(fitness >= 0) and np.all(fitness < 1.2)
+    assert np.all(distance >= 0) and len(np.unique(fitness)) == len(fitness)  # every genome its own episode
+    np.testing.assert_allclose(fitness, distance / task.max_distance, rtol=1e-6)
 
 
 def test_first_frame_is_the_reset_pose(trial):

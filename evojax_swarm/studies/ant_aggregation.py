@@ -214,7 +214,8 @@ def measure(out_dir: Path) -> dict[str, Sample]:
         center = f"; the ES centres on the same episodes: {np.mean(fc):.4g} +- {np.std(fc, ddof=1) if fc.size > 1 else 0:.2g}"
     samples["004.posteval_fitness"] = Sample(
         f, "replications", note=f"{head['genome']} genome, {head['episodes']} episodes, {budget}{center}")
-    samples["004.fig2_over_average"] = Sample((f > f.mean()).astype(float), "replications")
+    if f.size > 1:  # of one replication the question has no answer
+        samples["004.fig2_over_average"] = Sample((f > f.mean()).astype(float), "replications")
     shares = _shares(ant)
     samples["004.fig3_P_dominates"] = Sample(shares["P"], "replications")
     samples["004.fig3_D_zero"] = Sample(ant.post_values("post_D"), "replications",
