@@ -247,7 +247,7 @@ def _top_level(raw: dict) -> dict:
     return cfg
 
 
-def _post_section(raw: dict, strategy) -> dict:
+def _post_section(raw: dict, strategy, team_size: int) -> dict:
     vals = raw.get("post", {})
     if not isinstance(vals, dict):
         raise ConfigError("'post' must be a table [post]")
@@ -256,6 +256,9 @@ def _post_section(raw: dict, strategy) -> dict:
         raise ConfigError(f"'post.episodes' must be >= 0, got {post['episodes']}")
     if post.get("batch", 1) < 1:
         raise ConfigError(f"'post.batch' must be >= 1, got {post['batch']}")
+    if post["episodes"] and team_size != 1:
+        raise ConfigError(f"'post.episodes': the post-evaluation scores single genomes cloned on every robot; "
+                          f"this task's teams have {team_size} members (set post.episodes = 0)")  # fmt: skip
     if post["genome"] not in POST_GENOMES:
         raise ConfigError(f"'post.genome' must be one of {', '.join(POST_GENOMES)}, got {post['genome']!r}")
     if post["genome"] == "center" and strategy.center(jax.eval_shape(strategy.init, jax.random.key(0),
@@ -337,7 +340,7 @@ def _build_one(raw: dict, devices=None) -> Experiment:
         trainer = Trainer(strategy, task, params=sparams, chunk=cfg["chunk"], devices=devices, **tvals)
     except ValueError as e:
         raise ConfigError(f"[trainer] {e}") from None
-    post = _post_section(raw, strategy)
+    post = _post_section(raw, strategy, task.team_size)
     if cfg["budget_eval_steps"] and _steps_per_generation_known(trainer) is None:
         raise ConfigError(f"'budget_eval_steps': task {task_name!r} counts no evaluation steps")
 

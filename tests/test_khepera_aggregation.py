@@ -1,5 +1,8 @@
 """Khepera aggregation co-learning: CoM sensing and fitness on hand configurations,
-and one compiled generation of the homogeneous and heterogeneous mappings."""
+the homogeneous and heterogeneous mappings, the recorded episode and its picture.
+
+One compiled generation through the trainer, and no recompile on the second, is
+tests/test_tasks.py's (every registered task, from its quick scenario)."""
 
 import jax
 import jax.numpy as jnp
@@ -73,6 +76,10 @@ def test_team_mappings_and_fitness_choice():
         make_task(NAME, fitness="both")
 
 
+# Fast coverage: tests/test_tasks.py (the homogeneous mapping through the trainer, no
+# recompile), test_team_mappings_and_fitness_choice (the heterogeneous episode, jitted),
+# tests/test_trainer.py (teams and their episode count through the trainer).
+@pytest.mark.slow
 @pytest.mark.parametrize("strategy,hetero", [("ga", False), ("pso", True)])
 def test_one_compiled_generation(strategy, hetero):
     task = make_task(NAME, n_agents=4, heterogeneous=hetero, n_steps=10)
@@ -95,12 +102,14 @@ def test_scenario_files_build(scenario):
     assert exp.task.dim == 26
 
 
-def test_record_and_draw_best(tmp_path):
-    from evojax_swarm.io.pictures import draw_best
+def test_record_and_draw(tmp_path):
+    from evojax_swarm.io.pictures import draw
 
     task = make_task(NAME, n_agents=4, n_steps=10, heterogeneous=True)
     rec = task.record(jax.random.key(0), jnp.zeros(26))
     assert rec["position"].shape == (11, 4, 2) and rec["heading"].shape == (11, 4)
     assert np.ndim(rec["fitness"]) == 0 and {"individual", "group", "overflow"} <= set(rec)
-    paths = draw_best(task, tmp_path, jnp.zeros(26), jax.random.key(0))
+    # draw, not draw_best: that would record (and compile) the episode again
+    # (tests/test_pictures.py tests draw_best's record-then-draw)
+    paths = draw(task, rec, tmp_path, np.zeros(26, np.float32))
     assert paths == [tmp_path / f"{NAME}_best.png"] and paths[0].stat().st_size > 1000

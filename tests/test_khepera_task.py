@@ -1,5 +1,8 @@
 """Khepera obstacle avoidance task: 22 weights, Phi in [0, 1], the three team
-mappings of Pugh et al.'s scenarios, and one short compiled generation."""
+mappings of Pugh et al.'s scenarios, and neighbourhoods through the trainer.
+
+One compiled generation through the trainer, and no recompile on the second, is
+tests/test_tasks.py's (every registered task, from its quick scenario)."""
 
 import dataclasses
 
@@ -38,6 +41,7 @@ def test_phi_bounds_and_straight_runner(arena):
     np.testing.assert_allclose(phi, np.asarray(ev.components["clearance"]), atol=1e-3)
     # the robot is stopped by a wall within 6 s somewhere: it then sees it
     assert float(np.min(ev.components["clearance"])) < 1.0
+    assert np.all(np.asarray(ev.components["overflow"]) == 0)
 
 
 def test_team_mappings_of_the_three_scenarios():
@@ -54,6 +58,10 @@ def test_team_mappings_of_the_three_scenarios():
         make_task(NAME, n_agents=2, n_fixed=1, fixed_controller=(1.0, 2.0))
 
 
+# Fast coverage: tests/test_tasks.py (a heterogeneous team through the trainer, no
+# recompile), tests/test_strategies.py (every strategy through the trainer),
+# test_phi_bounds_and_straight_runner (no overflow).
+@pytest.mark.slow
 @pytest.mark.parametrize("strategy", ["ga", "noise_resistant_pso"])
 def test_one_compiled_generation_and_no_recompile(strategy):
     task = make_task(NAME, n_agents=2, heterogeneous=True, n_steps=20)

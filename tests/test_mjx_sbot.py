@@ -144,6 +144,10 @@ FORMATIONS = [
 ]
 
 
+#: formations with cylinder contacts whose MJX run is slow-only (the largest model; see below)
+MJX_RUN_SLOW = ("star8_semirigid",)
+
+
 @pytest.mark.parametrize("name,make,links", FORMATIONS, ids=[f[0] for f in FORMATIONS])
 def test_formation_builds_and_steps(name, make, links):
     formation = make()
@@ -202,13 +206,30 @@ def test_formation_builds_and_steps(name, make, links):
     mx = mjx.put_model(model)
     dx = mjx.make_data(mx).replace(qpos=jnp.asarray(swarm.qpos_rest, jnp.float32), ctrl=jnp.asarray(ctrl, jnp.float32))
     turret_contacts = links == "semirigid" and (pivot is None or n_loops > 0)
-    if links != "weld" and (turret_contacts or formation.has_object):  # cylinder contacts: run
-        out = _compiled(lambda d: sbots.substeps(mx, d, 20), dx)(dx)
-        assert np.all(np.isfinite(np.asarray(out.qpos)))
-        assert np.all(np.isfinite(np.asarray(out.sensordata)))
+    cylinder_contacts = links != "weld" and (turret_contacts or formation.has_object)
+    if cylinder_contacts and name not in MJX_RUN_SLOW:  # run
+        _steps_finite_in_mjx(mx, dx)
     else:  # tracing is enough to prove support; C above proved the dynamics
         shapes = jax.eval_shape(lambda d: sbots.substeps(mx, d, 2), dx)
         assert shapes.qpos.shape == (model.nq,)
+
+
+def _steps_finite_in_mjx(mx, dx):
+    """20 compiled MJX steps from ``dx`` stay finite. Sensors in every step: the program
+    holds one MJX step, not two (the silent substeps and the sensing last one)."""
+    out = _compiled(lambda d: sbots.substeps(mx, d, 20, sensors="every"), dx)(dx)
+    assert np.all(np.isfinite(np.asarray(out.qpos)))
+    assert np.all(np.isfinite(np.asarray(out.sensordata)))
+
+
+# Fast coverage: test_formation_builds_and_steps[square4_semirigid] runs the same contacts
+# (turret cylinders, connect equalities closing loops, limited pivots) in MJX; star8's
+# own model is built, stepped in C and traced in MJX there.
+@pytest.mark.slow
+def test_star_of_eight_semirigid_steps_in_mjx():
+    swarm = sbots.build(sbots.star(), links="semirigid", pivot_range=20.0)
+    mx = mjx.put_model(sbots.configure(swarm.model))
+    _steps_finite_in_mjx(mx, mjx.make_data(mx).replace(qpos=jnp.asarray(swarm.qpos_rest, jnp.float32)))
 
 
 def _yaw(quat):

@@ -38,7 +38,9 @@ def test_khepera_obstacle_avoidance_draws_its_top_view(tmp_path):
     assert rec["position"].shape == (7, 2, 2) and rec["heading"].shape == (7, 2)
     ev = jax.jit(task.evaluate)(jax.random.key(1), theta[None])
     np.testing.assert_allclose(rec["fitness"], ev.fitness[0], rtol=1e-6)  # the trainer's episode
-    paths = pictures.draw_best(task, tmp_path, theta, jax.random.key(1))
+    # draw, not draw_best: that would record (and compile) the episode again; draw_best's
+    # record-then-draw is test_function_tasks_draw_nothing's and test_a_recording_nobody_draws_warns'
+    paths = pictures.draw(task, rec, tmp_path, np.asarray(theta))
     assert paths == [tmp_path / "khepera_obstacle_avoidance_best.png"] and paths[0].stat().st_size > 1000
 
 

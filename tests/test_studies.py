@@ -79,3 +79,28 @@ def test_list_prints_every_study(capsys):
         assert name in out
         for claim in study.claims:
             assert claim.id in out
+
+
+def _committed():
+    from pathlib import Path
+
+    results = Path(__file__).resolve().parent.parent / "benchmarks" / "results"
+    return sorted(p.parent for p in results.rglob("fidelity.jsonl"))
+
+
+@pytest.mark.parametrize("run_dir", _committed(), ids=lambda p: p.name if p.name != "paper" else f"{p.parent.name}/paper")
+def test_committed_runs_still_load_and_measure_the_same(run_dir):
+    """Every committed study run is measured again from its files (nothing simulated):
+    the earlier result files still load, and the numbers in FIDELITY.md come from them."""
+    rows = [json.loads(x) for x in (run_dir / "fidelity.jsonl").read_text().splitlines() if x.strip()]
+    study = STUDIES[rows[0]["study"]]
+    samples = study.measure(run_dir)
+    for row in rows:
+        if row["ours"] is None:
+            assert row["claim"] not in samples or not any(math.isfinite(v) for v in samples[row["claim"]].values)
+        else:
+            values = [v for v in samples[row["claim"]].values]
+            assert len(values) == len(row["ours"]["values"]), row["claim"]
+            for a, b in zip(values, row["ours"]["values"]):
+                assert (a is None and b is None) or math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12) or \
+                    (math.isnan(a) and b is None), (row["claim"], a, b)

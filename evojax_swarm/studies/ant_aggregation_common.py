@@ -99,10 +99,6 @@ class AntRun:
     config: dict  # the resolved scenario (an old run: its scenario file as it is now)
     source: str  # which files
 
-    @property
-    def replications(self) -> int:
-        return len({r["replication"] for r in self.metrics}) or len(self.post)
-
     def last_rows(self) -> list[dict]:
         """Each replication's row of its last generation, by replication."""
         last: dict[int, dict] = {}
