@@ -15,10 +15,10 @@ post-evaluation episodes")
     (``genome = "best"``) over 3 fresh episodes (``key(seed + 1)``) into
     ``evolution/post.jsonl``; and, on the same episodes, each replication's ES centre
     (``post_center/post.jsonl``, a post-only run of the one run loop). The paper does not
-    say which genome its numbers are; its code base (evorobotpy's ``salimans.py``, ref.
-    [26]) tests, every generation, the better of the centre and the best sample on the
-    post-evaluation episodes and keeps the best so tested, a selection over generations
-    that neither of ours makes.
+    say which genome its numbers are, nor name its code; evorobotpy's OpenAI-ES (Nolfi and
+    Pagliuca, ``bin/salimans.py``) tests, every generation, the better of the centre and
+    the best sample on the post-evaluation episodes and keeps the best so tested, a
+    selection over generations that neither of ours makes.
 Fig. 5
     the first post-evaluation episode of the replications with F > AvgF + StdF (the
     paper's choice; the best one if none is), recorded (``tracks.npz``, ``tracks.png``;
