@@ -295,6 +295,11 @@ def _finite(tree):
     return tree
 
 
+def cell(text) -> str:
+    """Text safe in a markdown table cell (a ``|`` would split it)."""
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
 def ours_text(ours: dict | None) -> str:
     if not ours:
         return "–"
@@ -316,8 +321,8 @@ def write_fidelity(out_dir: Path, rows: list[dict]) -> tuple[Path, Path]:
              "|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in rows:
         note = f" {r['ours']['note']}" if r["ours"] and r["ours"].get("note") else ""
-        lines.append(f"| {r['claim']} | {r['source']} | {r['statement']} | {r['quantity']} | {r['paper_text']} | "
-                     f"{ours_text(r['ours'])}{note} | {r['verdict']} |")  # fmt: skip
+        lines.append(f"| {r['claim']} | {cell(r['source'])} | {cell(r['statement'])} | {cell(r['quantity'])} | "
+                     f"{cell(r['paper_text'])} | {cell(ours_text(r['ours']) + note)} | {r['verdict']} |")  # fmt: skip
     versions = ", ".join(f"{k} {v}" for k, v in head.get("versions", {}).items())
     lines += ["", f"Command: `{head.get('command', '')}`", f"Device: {head.get('device', '')}",
               f"Versions: {versions}", f"Date: {head.get('date', '')}",

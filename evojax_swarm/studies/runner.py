@@ -24,6 +24,7 @@ from evojax_swarm.studies.base import (
     STUDIES,
     VERDICTS,
     Study,
+    cell,
     StudyContext,
     command_line,
     fidelity_rows,
@@ -189,8 +190,8 @@ def fidelity_table(results_dir: Path) -> tuple[str, Counter]:
                 v, ours = row["verdict"], ours_text(row["ours"])
                 where = f"[{row['profile']}, {row['device']}]({row['_file']})"
             counts[v] += 1
-            body.append(f"| {claim.seed} | {study.name} | {claim.id} | {claim.source} | {claim.statement} | "
-                        f"{claim.quantity} | {claim.paper_text()} | {ours} | **{v}** | {where} |")  # fmt: skip
+            body.append(f"| {claim.seed} | {study.name} | {claim.id} | {cell(claim.source)} | {cell(claim.statement)} | "
+                        f"{cell(claim.quantity)} | {cell(claim.paper_text())} | {cell(ours)} | **{v}** | {cell(where)} |")  # fmt: skip
     summary = ", ".join(f"{counts[v]} {v}" for v in VERDICTS)
     text = "\n".join([
         "# Fidelity: every claim of the five seed papers",
