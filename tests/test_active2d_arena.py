@@ -26,6 +26,29 @@ def _single(walls, position, theta, *, kappa=0.0, holes=None, n_steps=400, k_wal
     return final, frames, params
 
 
+# One disc against one wall set: 20 s (long enough to settle against a wall, and for an
+# aligner to slide along it), every wall set padded to the same number of shapes, so that
+# one compiled rollout serves all the single-disc tests.
+ONE_DISC_STEPS = 2000
+SPECK = (50.0, 50.0)  # where the padding goes: 50 m away, it pushes and swallows nothing
+
+
+def _padded(shapes, n_circles, n_boxes):
+    """``shapes`` plus far-away specks, up to ``n_circles`` circles and ``n_boxes`` boxes."""
+    specks = [a.circle(SPECK, 1e-3)] * (n_circles - shapes.n_circles)
+    specks += [a.box(SPECK, (1e-3, 1e-3))] * (n_boxes - shapes.n_boxes)
+    return a.union(shapes, *specks)
+
+
+def _one_disc(walls, position, theta, *, kappa=0.0, holes=None):
+    """``_single`` for one disc, on the shared compile; returns the padded walls too."""
+    walls = _padded(walls, 1, 2)
+    holes = _padded(a.no_shapes() if holes is None else holes, 1, 0)
+    final, frames, params = _single(walls, np.array([position]), theta, kappa=kappa, holes=holes,
+                                    n_steps=ONE_DISC_STEPS)
+    return final, frames, walls
+
+
 # --- signed distances --------------------------------------------------------------
 
 
@@ -65,7 +88,7 @@ def test_signed_distances_of_basic_shapes():
     ids=["circle-arena", "box-arena", "circle-obstacle", "rotated-box-obstacle"],
 )
 def test_disc_pushing_into_a_wall_settles_at_the_harmonic_overlap(walls, position, theta, normal):
-    final, _, params = _single(walls, np.array([position]), theta)
+    final, _, walls = _one_disc(walls, position, theta)
     sdf = float(SDF(walls, final.position)[0])
     overlap = R - sdf
     np.testing.assert_allclose(overlap, V0 / 25.0, rtol=1e-3)  # v0 = mu k_wall overlap
@@ -74,8 +97,7 @@ def test_disc_pushing_into_a_wall_settles_at_the_harmonic_overlap(walls, positio
 
 
 def test_both_walls_of_a_corner_push():
-    walls = a.box_arena(1.0, 1.0)
-    final, _, _ = _single(walls, np.array([[0.4, 0.4]]), np.pi / 4)
+    final, _, _ = _one_disc(a.box_arena(1.0, 1.0), [0.4, 0.4], np.pi / 4)
     each = V0 * np.cos(np.pi / 4) / 25.0
     np.testing.assert_allclose(np.asarray(final.position[0]), [0.5 - R + each] * 2, rtol=1e-4)
 
@@ -85,9 +107,8 @@ def test_aligners_slide_along_a_wall_fronters_dig_in(kappa):
     """Fig. 5A-B: at a wall, an aligner turns towards the wall's normal force until
     it runs parallel to the wall and slides along; a fronter turns against the
     normal force, faces the wall and keeps pushing."""
-    walls = a.box_arena(1.9, 1.9)  # wall at x = 0.95, normal -x
-    start = np.array([[0.95 - R, 0.0]])
-    final, frames, _ = _single(walls, start, np.radians(30), kappa=kappa, n_steps=2000)
+    # wall at x = 0.95, normal -x
+    final, frames, walls = _one_disc(a.box_arena(1.9, 1.9), [0.95 - R, 0.0], np.radians(30), kappa=kappa)
     heading = np.asarray(final.heading[0])
     travelled = float(final.position[0, 1])
     if kappa > 0:
@@ -118,7 +139,7 @@ def test_disc_falls_into_a_hole_and_is_frozen_and_out_of_play():
 
 def test_falling_off_a_table():
     table_edge = a.circle_arena(0.3)  # as a hole: everything outside the table
-    final, _, _ = _single(a.no_shapes(), np.array([[0.0, 0.0]]), 0.0, holes=table_edge, n_steps=800)
+    final, _, _ = _one_disc(a.no_shapes(), [0.0, 0.0], 0.0, holes=table_edge)
     assert bool(final.fallen[0])
     np.testing.assert_allclose(np.linalg.norm(final.position[0]), 0.3, atol=V0 * 0.01 + 1e-6)
 

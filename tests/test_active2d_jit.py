@@ -14,6 +14,10 @@ from evojax_swarm.physics.active2d.render import render
 R = C.MORPHOBOT_RADIUS
 N = 48
 WALLS = a.union(a.circle_arena(0.4), a.box((0.15, 0.0), (0.03, 0.08)))
+#: one compiled rollout per world structure, shared by the tests below (1 s of motion:
+#: enough for the discs, 0.2 R apart, to touch)
+ROLLOUT = jax.jit(a.rollout, static_argnames=("n_steps", "record_every", "record"))
+N_STEPS = 100
 
 
 def _setup(kappa=C.KAPPA_FRONTER, seed=0, neighbours="grid"):
@@ -66,10 +70,9 @@ def test_rollout_is_traced_once_across_calls():
 
 def test_same_key_same_world_other_key_other_world():
     world, params = _setup()
-    run = jax.jit(a.rollout, static_argnames=("n_steps", "record_every", "record"))
-    w1, _ = run(jax.random.key(3), world, params, n_steps=50)
-    w2, _ = run(jax.random.key(3), world, params, n_steps=50)
-    w3, _ = run(jax.random.key(4), world, params, n_steps=50)
+    w1, _ = ROLLOUT(jax.random.key(3), world, params, n_steps=N_STEPS)
+    w2, _ = ROLLOUT(jax.random.key(3), world, params, n_steps=N_STEPS)
+    w3, _ = ROLLOUT(jax.random.key(4), world, params, n_steps=N_STEPS)
     for x, y in zip(jax.tree.leaves(w1), jax.tree.leaves(w2)):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
     assert not np.allclose(np.asarray(w1.position), np.asarray(w3.position))
@@ -80,12 +83,11 @@ def test_vmap_over_a_batch_of_worlds_and_params_matches_one_by_one():
     worlds = jax.tree.map(lambda *x: jnp.stack(x), *[w for w, _ in setups])
     params = jax.tree.map(lambda *x: jnp.stack(x), *[p for _, p in setups])
     keys = jax.random.split(jax.random.key(7), 3)
-    run = jax.jit(jax.vmap(lambda k, w, p: a.rollout(k, w, p, 30)[0]))
+    run = jax.jit(jax.vmap(lambda k, w, p: a.rollout(k, w, p, N_STEPS)[0]))
     batched = run(keys, worlds, params)
     assert batched.position.shape == (3, N, 2)
-    one = jax.jit(lambda k, w, p: a.rollout(k, w, p, 30)[0])
     for i, (w, p) in enumerate(setups):
-        single = one(keys[i], w, p)
+        single, _ = ROLLOUT(keys[i], w, p, n_steps=N_STEPS)
         np.testing.assert_allclose(np.asarray(batched.position[i]), np.asarray(single.position), atol=1e-5)
         np.testing.assert_allclose(np.asarray(batched.theta[i]), np.asarray(single.theta), atol=1e-4)
         assert bool(batched.overflow[i]) is bool(single.overflow) is False
@@ -108,8 +110,7 @@ def test_vmap_shares_one_world_across_a_params_sweep():
 def test_grid_and_dense_steps_agree():
     wg, params = _setup(neighbours="grid")
     wd = struct.replace(wg, spec=a.make_spec(N, WALLS, neighbours="dense"))
-    run = jax.jit(lambda k, w, p: a.rollout(k, w, p, 100)[0])
-    fg, fd = run(jax.random.key(1), wg, params), run(jax.random.key(1), wd, params)
+    (fg, _), (fd, _) = (ROLLOUT(jax.random.key(1), w, params, n_steps=N_STEPS) for w in (wg, wd))
     np.testing.assert_allclose(np.asarray(fg.position), np.asarray(fd.position), atol=1e-5)
 
 

@@ -56,8 +56,9 @@ def test_theta_follows_overdamped_pendulum_and_error_shrinks_with_dt(kappa, thet
 
 
 def test_theta_does_not_depend_on_v0():
-    _, slow, _ = _incline(C.KAPPA_FRONTER, 0.01, 4.0, np.pi / 2, v0=0.0)
-    _, fast, _ = _incline(C.KAPPA_FRONTER, 0.01, 4.0, np.pi / 2, v0=0.05)
+    # 6 s at dt = 0.01: the rollout compiled for the pendulum test above
+    _, slow, _ = _incline(C.KAPPA_FRONTER, 0.01, 6.0, np.pi / 2, v0=0.0)
+    _, fast, _ = _incline(C.KAPPA_FRONTER, 0.01, 6.0, np.pi / 2, v0=0.05)
     np.testing.assert_allclose(slow, fast, atol=1e-5)
 
 

@@ -59,20 +59,22 @@ def trajectory():
     world = a.init_world(jax.random.key(0), spec, params, np.zeros((n, 2)))
     run = jax.jit(a.rollout, static_argnames=("n_steps", "record_every", "record"))
     _, frames = run(jax.random.key(1), world, params, n_steps=round(t_end / DT), record_every=every)
-    return np.asarray(frames.position, np.float64), every * DT
+    return np.asarray(frames.position, np.float64), every * DT, np.asarray(frames.tumbling)
 
 
-def test_tumble_fraction_and_pivot_statistics():
-    # The two-state clock spends tau_tumble / (tau_run + tau_tumble) of the time tumbling.
-    n = 4000
+def test_tumble_fraction_and_pivot_statistics(trajectory):
+    # The two-state clock spends tau_tumble / (tau_run + tau_tumble) of the time tumbling:
+    # measured on the MSD trajectory (2000 discs for 200 s; D_r does not touch the clock).
+    frac = float(np.mean(trajectory[2]))
+    assert abs(frac - 4 / 6) < 0.01, frac
+    # while tumbling, the heading turns at exactly 45 deg/s, left or right: without
+    # rotational noise, and 200 discs (the median of 40 000 rates is exact)
+    n = 200
     spec = a.make_spec(n, ((-1.0, -1.0), (1.0, 1.0)), neighbours="none")
     params = a.make_params(a.make_bodies(n, rot_diffusion=0.0), dt=DT)
     world = a.init_world(jax.random.key(2), spec, params, np.zeros((n, 2)))
     run = jax.jit(a.rollout, static_argnames=("n_steps", "record_every", "record"))
     _, frames = run(jax.random.key(3), world, params, n_steps=3000, record_every=10)
-    frac = float(np.mean(frames.tumbling))
-    assert abs(frac - 4 / 6) < 0.01, frac
-    # while tumbling, the heading turns at exactly 45 deg/s, left or right
     dtheta = np.diff(np.unwrap(np.asarray(frames.theta), axis=0), axis=0) / (10 * DT)
     both = np.asarray(frames.tumbling[1:] & frames.tumbling[:-1])
     rates = np.abs(dtheta[both])
@@ -80,7 +82,7 @@ def test_tumble_fraction_and_pivot_statistics():
 
 
 def test_msd_ballistic_then_diffusive_and_matches_closed_form(trajectory):
-    pos, frame_dt = trajectory
+    pos, frame_dt, _ = trajectory
     lags = np.unique(np.round(np.geomspace(1, 1000, 25)).astype(int))
     t = lags * frame_dt
     msd = _msd(pos, lags)

@@ -86,7 +86,7 @@ def test_task_sensors_see_the_wall_analytically():
     task = make_task("khepera_obstacle_avoidance", arena="open", arena_size=0.8, ir_noise=0.0)
     # 3 cm from the right wall's surface, facing it
     pose = diffdrive.Pose(position=jnp.array([[0.4 - R - 0.03, 0.0]]), theta=jnp.zeros(1), overflow=jnp.asarray(False))
-    ir = np.asarray(task.sense(jax.random.key(0), pose))[0]
+    ir = np.asarray(jax.jit(task.sense)(jax.random.key(0), pose))[0]
     front_gap = 0.4 - (0.4 - R - 0.03 + R * math.cos(math.radians(10)))
     expected = 1 - front_gap / math.cos(math.radians(10)) / 0.05
     assert ir[2] == pytest.approx(expected, abs=1e-5) and ir[3] == pytest.approx(expected, abs=1e-5)
@@ -160,16 +160,21 @@ def test_wall_and_robot_contacts_stop_a_robot():
 HAND = jnp.array([[0.0, 0.0], [0.1, 0.0], [0.45, 0.0], [0.52, 0.0], [2.0, 0.0]])
 
 
+# compiled once for five robots: the hand examples and the line below share them
+k_closest = jax.jit(k_closest_neighbours, static_argnums=1)
+within_radius = jax.jit(radius_neighbours)
+
+
 def _sets(mask):
     return [set(np.flatnonzero(row).tolist()) for row in np.asarray(mask)]
 
 
 def test_two_closest_hand_example():
-    assert _sets(k_closest_neighbours(HAND, 2)) == [{0, 1, 2}, {0, 1, 2}, {1, 2, 3}, {1, 2, 3}, {2, 3, 4}]
+    assert _sets(k_closest(HAND, 2)) == [{0, 1, 2}, {0, 1, 2}, {1, 2, 3}, {1, 2, 3}, {2, 3, 4}]
 
 
 def test_radius_40cm_hand_example():
-    assert _sets(radius_neighbours(HAND, 0.4)) == [{0, 1}, {0, 1, 2}, {1, 2, 3}, {2, 3}, {4}]
+    assert _sets(within_radius(HAND, 0.4)) == [{0, 1}, {0, 1, 2}, {1, 2, 3}, {2, 3}, {4}]
 
 
 # Five robots on a line: x = 0, 1, 3, 7, 7.5.
@@ -177,7 +182,7 @@ LINE = jnp.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0], [7.0, 0.0], [7.5, 0.0]])
 
 
 def test_two_closest_robots():
-    nb = jax.jit(k_closest_neighbours, static_argnums=1)(LINE, 2)
+    nb = k_closest(LINE, 2)
     expected = np.array(
         [
             [T, T, T, F, F],  # 0: 1 (d=1), 2 (d=3)
@@ -192,7 +197,7 @@ def test_two_closest_robots():
 
 
 def test_robots_within_radius():
-    nb = jax.jit(radius_neighbours)(LINE, 2.0)
+    nb = within_radius(LINE, 2.0)
     expected = np.array(
         [
             [T, T, F, F, F],
@@ -204,7 +209,7 @@ def test_robots_within_radius():
     )
     np.testing.assert_array_equal(nb, expected)
     # Pugh et al.'s 40 cm range, in metres (x = 0, .25, .75, 1.75, 1.875): robot 2 is alone.
-    np.testing.assert_array_equal(radius_neighbours(LINE * 0.25, 0.4).sum(axis=1), [2, 2, 1, 2, 2])
+    np.testing.assert_array_equal(within_radius(LINE * 0.25, 0.4).sum(axis=1), [2, 2, 1, 2, 2])
 
 
 def test_task_returns_neighbourhood_of_final_positions():

@@ -209,17 +209,18 @@ def test_formation_builds_and_steps(name, make, links):
     cylinder_contacts = links != "weld" and (turret_contacts or formation.has_object)
     if cylinder_contacts and name not in MJX_RUN_SLOW:  # run
         _steps_finite_in_mjx(mx, dx)
-    else:  # tracing is enough to prove support; C above proved the dynamics
-        shapes = jax.eval_shape(lambda d: sbots.substeps(mx, d, 2), dx)
+    else:  # tracing one full step is enough to prove support; C above proved the dynamics
+        shapes = jax.eval_shape(lambda d: sbots.substeps(mx, d, 1), dx)
         assert shapes.qpos.shape == (model.nq,)
 
 
 def _steps_finite_in_mjx(mx, dx):
-    """20 compiled MJX steps from ``dx`` stay finite. Sensors in every step: the program
-    holds one MJX step, not two (the silent substeps and the sensing last one)."""
-    out = _compiled(lambda d: sbots.substeps(mx, d, 20, sensors="every"), dx)(dx)
-    assert np.all(np.isfinite(np.asarray(out.qpos)))
-    assert np.all(np.isfinite(np.asarray(out.sensordata)))
+    """20 MJX steps from ``dx``, one compiled step (sensors included) called 20 times, stay finite."""
+    step = _compiled(lambda d: sbots.substeps(mx, d, 1), dx)
+    for _ in range(20):
+        dx = step(dx)
+    assert np.all(np.isfinite(np.asarray(dx.qpos)))
+    assert np.all(np.isfinite(np.asarray(dx.sensordata)))
 
 
 # Fast coverage: test_formation_builds_and_steps[square4_semirigid] runs the same contacts

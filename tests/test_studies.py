@@ -12,6 +12,14 @@ from evojax_swarm.studies.base import Claim, Sample, interval95, verdict
 from evojax_swarm.studies.runner import fidelity_table
 
 BUILT = sorted(name for name, s in STUDIES.items() if s.run is not None)
+# The MJX studies' quick runs cost two to four MJX compiles each (1-2 min apiece on 2 cores);
+# they run with -m slow. In the fast suite their scenarios and profiles build
+# (test_config.py), each MJX task compiles a generation once (test_tasks.py), the ant
+# study resumes and post-evaluates its centre (test_ant_aggregation.py), the swarm-bot
+# steps are tested (test_swarmbot_experiment.py), and their committed runs are measured
+# again below.
+MJX_STUDIES = {"coordinated_motion", "hole_avoidance", "ant_aggregation", "ant_aggregation_variants"}
+QUICK_RUNS = [pytest.param(n, marks=pytest.mark.slow) if n in MJX_STUDIES else n for n in BUILT]
 
 
 def test_the_registry_covers_every_seed():
@@ -21,7 +29,7 @@ def test_the_registry_covers_every_seed():
     assert len(ids) == len(set(ids))
 
 
-@pytest.mark.parametrize("name", BUILT)
+@pytest.mark.parametrize("name", QUICK_RUNS)
 def test_quick_profile_runs_and_writes_every_claim(tmp_path, name):
     study = STUDIES[name]
     out = tmp_path / name

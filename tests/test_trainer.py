@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from evojax_swarm import Trainer, make_strategy, make_task
+from evojax_swarm import STRATEGIES, Trainer, make_strategy, make_task
 from evojax_swarm.tasks.base import Evaluation, Evaluator
 
 
@@ -76,13 +76,16 @@ SHARDING_SCRIPT = textwrap.dedent(
     """
     import json, sys
     import jax, numpy as np
-    from evojax_swarm import Trainer, make_strategy, make_task, STRATEGIES
+    from evojax_swarm import STRATEGIES, Trainer, make_strategy, make_task
     assert len(jax.devices()) == 4, jax.devices()
+    # small populations (4 teams or more, one shard each): compile time barely depends
+    # on them, and none of the partitioning's cases does
+    small = json.loads(sys.argv[2])
     out = {}
-    for name in sorted(STRATEGIES):
+    for name in json.loads(sys.argv[1]):
         res = []
         for devices in (jax.devices()[:1], jax.devices()):
-            s = make_strategy(name, dim=6)
+            s = make_strategy(name, dim=6, **small.get(name, {}))
             t = Trainer(s, make_task("rastrigin", dim=6, noise_std=0.3), n_trials=2, chunk=3, devices=devices)
             assert (t.mesh is not None) == (len(devices) > 1), name
             st, h = t.run(t.init(jax.random.key(7)), 6)
@@ -93,14 +96,33 @@ SHARDING_SCRIPT = textwrap.dedent(
     print(json.dumps(out))
     """
 )
+SMALL = {"ga": dict(pop_size=8, n_parents=2), "noise_resistant_ga": dict(pop_size=8, n_parents=2),
+         "pso": dict(pop_size=8), "noise_resistant_pso": dict(pop_size=8), "openai_es": dict(pop_size=8)}
 
 
-def test_sharded_population_matches_one_device(tmp_path):
+def _sharded_against_one_device(names):
+    """Max relative difference, per strategy, between a run on 1 and on 4 (forced host) devices."""
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
-    proc = subprocess.run([sys.executable, "-c", SHARDING_SCRIPT], capture_output=True, text=True, env=env,
-                          timeout=600)
+    proc = subprocess.run([sys.executable, "-c", SHARDING_SCRIPT, json.dumps(names), json.dumps(SMALL)],
+                          capture_output=True, text=True, env=env, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert sorted(result) == sorted(names)
+    return result
+
+
+def test_sharded_population_matches_one_device():
+    # A binary GA (one row per member) and the noise-resistant PSO (two rows per member):
+    # the partitioning is the trainer's (teams sharded, fitness gathered before tell), the
+    # same whatever the strategy; every strategy: test_every_sharded_strategy_matches_one_device.
+    result = _sharded_against_one_device(["ga", "noise_resistant_pso"])
+    assert all(err < 1e-5 for err in result.values()), result
+
+
+# Fast coverage: test_sharded_population_matches_one_device (the same partitioning, two strategies).
+@pytest.mark.slow
+def test_every_sharded_strategy_matches_one_device():
+    result = _sharded_against_one_device(sorted(STRATEGIES))
     assert len(result) >= 5 and all(err < 1e-5 for err in result.values()), result
 
 
