@@ -14,8 +14,7 @@ from evojax_swarm.physics.active2d.render import render
 R = C.MORPHOBOT_RADIUS
 N = 48
 WALLS = a.union(a.circle_arena(0.4), a.box((0.15, 0.0), (0.03, 0.08)))
-#: one compiled rollout per world structure, shared by the tests below (1 s of motion:
-#: enough for the discs, 0.2 R apart, to touch)
+#: one compiled rollout of N_STEPS per world structure, shared by the tests below
 ROLLOUT = jax.jit(a.rollout, static_argnames=("n_steps", "record_every", "record"))
 N_STEPS = 100
 

@@ -2,9 +2,10 @@
 
 Geometry is checked on hand-set poses (``mjx.kinematics`` only, cheap to compile);
 the physics is compiled once, for the recorded trials of the pictures test, with one
-physics step per control step and a few control steps (compile time does not depend
-on either). One compiled generation through the trainer, and no recompile on the
-second, is tests/test_tasks.py's (every registered task, from its quick scenario).
+physics step per control step (one MJX step in the program, not two) and a few control
+steps (compile time does not depend on their number). One compiled generation through
+the trainer, and no recompile on the second, is tests/test_tasks.py's (every registered
+task, from its quick scenario).
 """
 
 import dataclasses

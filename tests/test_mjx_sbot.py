@@ -144,8 +144,8 @@ FORMATIONS = [
 ]
 
 
-#: formations with cylinder contacts whose MJX run is slow-only (the largest model; see below)
-MJX_RUN_SLOW = ("star8_semirigid",)
+#: formations with cylinder contacts whose MJX run is slow-only (see test_formation_steps_in_mjx)
+MJX_RUN_SLOW = ("star8_semirigid", "object4_semirigid", "line4_semirigid_free")
 
 
 @pytest.mark.parametrize("name,make,links", FORMATIONS, ids=[f[0] for f in FORMATIONS])
@@ -223,12 +223,18 @@ def _steps_finite_in_mjx(mx, dx):
     assert np.all(np.isfinite(np.asarray(dx.sensordata)))
 
 
-# Fast coverage: test_formation_builds_and_steps[square4_semirigid] runs the same contacts
-# (turret cylinders, connect equalities closing loops, limited pivots) in MJX; star8's
-# own model is built, stepped in C and traced in MJX there.
+# Fast coverage: test_formation_builds_and_steps runs every contact function these models
+# have in MJX (cylinder-cylinder: square4_semirigid, with the turret contacts, connect
+# equality and limited pivots of star8_semirigid and the turret contacts and connect
+# equalities of line4_semirigid_free; cylinder-plane: object4, the same object on its slide
+# as object4_semirigid; limited pivots: test_semirigid_pivot_limit_holds_in_mjx), and
+# builds, steps in C and traces in MJX these models themselves.
 @pytest.mark.slow
-def test_star_of_eight_semirigid_steps_in_mjx():
-    swarm = sbots.build(sbots.star(), links="semirigid", pivot_range=20.0)
+@pytest.mark.parametrize("name", MJX_RUN_SLOW)
+def test_formation_steps_in_mjx(name):
+    make = {f[0]: f[1] for f in FORMATIONS}[name]
+    pivot = None if name.endswith("_free") else 20.0
+    swarm = sbots.build(make(), links="semirigid", pivot_range=pivot)
     mx = mjx.put_model(sbots.configure(swarm.model))
     _steps_finite_in_mjx(mx, mjx.make_data(mx).replace(qpos=jnp.asarray(swarm.qpos_rest, jnp.float32)))
 

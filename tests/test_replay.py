@@ -30,6 +30,8 @@ THETA = np.array([-5, 5, 0, 5, 5, -5, 0, -5, 2.0, 2.0], np.float32)
 CHROMIUM = "/usr/bin/chromium"
 HOLES = [(0.3, -0.2, 0.5, 0.2)]  # (x_min, y_min, x_max, y_max)
 N_RANDOM = 7  # random genomes the trainer's episode is also evaluated on
+#: XLA options that cut the CPU compile of the evaluation by a third (as in test_mjx_sbot.py)
+FAST_COMPILE = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True}
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +46,7 @@ def trial():
     keys = jnp.concatenate([key[None], jax.random.split(jax.random.key(4), N_RANDOM)])
     evaluate = jax.jit(jax.vmap(task.evaluate))  # the trainer's episode, vmapped as the trainer does
     with concurrent.futures.ThreadPoolExecutor(1) as pool:
-        compiled = pool.submit(lambda: evaluate.lower(keys, thetas).compile())
+        compiled = pool.submit(lambda: evaluate.lower(keys, thetas).compile(FAST_COMPILE))
         (rec,) = pictures.sbot_recordings(task, task.record_trial(key, THETA, every=EVERY))
         evaluation = compiled.result()(keys, thetas)
     return task, key, rec, evaluation

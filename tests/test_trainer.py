@@ -76,10 +76,10 @@ SHARDING_SCRIPT = textwrap.dedent(
     """
     import json, sys
     import jax, numpy as np
-    from evojax_swarm import STRATEGIES, Trainer, make_strategy, make_task
+    from evojax_swarm import Trainer, make_strategy, make_task
     assert len(jax.devices()) == 4, jax.devices()
-    # small populations (4 teams or more, one shard each): compile time barely depends
-    # on them, and none of the partitioning's cases does
+    # small populations (8 teams of one, two per device) where given: nothing in the
+    # partitioning depends on the population size, and the compile less so
     small = json.loads(sys.argv[2])
     out = {}
     for name in json.loads(sys.argv[1]):
