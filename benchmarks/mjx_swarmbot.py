@@ -9,6 +9,9 @@ Prints one JSON line per measurement:
   options (100 iterations, 50 line-search steps), to show what the fast path buys;
 - ``engine = "c_mj_step"``: ``mujoco.mj_step`` on one thread, same model and options;
 - ``engine = "c_rollout"``: ``mujoco.rollout`` over all cores at each batch size;
+- ``--terrain hole_arena``: the same on the hole-avoidance arena (9 floor boxes over a
+  drop, :mod:`evojax_swarm.physics.mjx.terrain`) instead of the plane, with MJX's broad
+  phase pruning the sphere-box pairs (``max_geom_pairs``); ``--no-prune`` without it;
 - ``engine = "generation"``: one full coordinated-motion generation through
   :class:`evojax_swarm.Trainer` (``scenarios/coordinated_motion.toml``: 100 genomes x
   5 trials x 150 control steps x 10 physics steps = 750k env-steps).
@@ -127,7 +130,7 @@ def bench_c_rollout(model, swarm, batch, nstep, nthread):
 
 def bench_generation(scenario: Path, overrides: list[str]):
     from evojax_swarm import experiment
-    import evojax_swarm.tasks.coordinated_motion  # noqa: F401  (registers the task)
+    import evojax_swarm.tasks  # noqa: F401  (registers the tasks)
 
     raw = experiment.apply_overrides(experiment.load_scenario(scenario), ["chunk=1"] + overrides)
     exp = experiment.build(raw)
@@ -191,12 +194,23 @@ def main(argv=None):
     p.add_argument("--no-generation", action="store_true")
     p.add_argument("--generation-set", nargs="*", default=[], help="--set overrides for the generation run")
     p.add_argument("--replications", type=int, default=0, help="also time one generation of n vmapped evolutions")
+    p.add_argument("--terrain", default="plane", choices=["plane", "hole_arena"])
+    p.add_argument("--no-prune", action="store_true", help="hole_arena: every sphere-box pair (no max_geom_pairs)")
+    p.add_argument("--scenario", default="coordinated_motion", help="scenario of the generation run")
     args = p.parse_args(argv)
 
     backend = jax.default_backend()
     batches = args.batches or (CPU_BATCHES if backend == "cpu" else GPU_BATCHES)
     nstep = args.nstep or (200 if backend == "cpu" else 1000)
-    swarm = sbots.build(sbots.make_formation(args.formation, args.n), links=args.links)
+    terrain = None
+    if args.terrain == "hole_arena":
+        from evojax_swarm.physics.mjx import terrain as terrain_lib
+
+        terrain = terrain_lib.hole_arena()
+    swarm = sbots.build(sbots.make_formation(args.formation, args.n), links=args.links, terrain=terrain)
+    if args.no_prune and terrain is not None:
+        xml = swarm.xml.split("  <custom>")[0] + "</mujoco>\n" if "<custom>" in swarm.xml else swarm.xml
+        swarm = dataclasses.replace(swarm, xml=xml, model=mujoco.MjModel.from_xml_string(xml))
     options = sbots.SolverOptions(jacobian=args.jacobian, cholesky=args.cholesky)
     model = sbots.configure(swarm.model, options)
     if options.resolved_cholesky() == "lapack":
@@ -205,7 +219,8 @@ def main(argv=None):
               "nv": model.nv, "jacobian": options.resolved_jacobian(), "cholesky": options.resolved_cholesky(),
               "solver": options.solver,
               "iterations": options.iterations, "ls_iterations": options.ls_iterations,
-              "jax": jax.__version__, "mujoco": mujoco.__version__}
+              "jax": jax.__version__, "mujoco": mujoco.__version__, "terrain": args.terrain,
+              "ncon_slots": int(mjx.make_data(mjx.put_model(model))._impl.contact.dist.shape[0])}
     emit({**common, "event": "start", "batches": list(batches), "argv": sys.argv[1:],
           "loadavg": [round(x, 2) for x in os.getloadavg()]})
 
@@ -231,7 +246,7 @@ def main(argv=None):
               "run_s": round(run_s, 4), "env_steps_per_s": round(steps / run_s, 1), "ms_per_step": round(run_s / nstep * 1e3, 4),
               "note": "pmap(scan(vmap(step))), Newton, 1 iteration, 4 ls; jacobian as the model's (auto); timed on first run"})
     if not args.no_generation:
-        scenario = Path(__file__).resolve().parent.parent / "scenarios" / "coordinated_motion.toml"
+        scenario = Path(__file__).resolve().parent.parent / "scenarios" / f"{args.scenario}.toml"
         emit({**common, **bench_generation(scenario, args.generation_set)})
         if args.replications:
             emit({**common, **bench_replications(scenario, args.generation_set, args.replications)})

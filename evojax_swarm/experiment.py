@@ -101,7 +101,7 @@ TOP_LEVEL = {
 SECTIONS = ("task", "policy", "strategy", "trainer", "post")
 TRAINER_KEYS = {"n_trials": int, "aggregate": str, "common_trials": bool}
 POST_KEYS = {"episodes": int, "genome": str, "seed": int, "batch": int}
-POST_GENOMES = ("best", "center")
+POST_GENOMES = ("best", "last", "center")
 
 
 def load_scenario(name_or_path: str | None, profile: str | None = None, overrides=()) -> dict:
@@ -264,6 +264,10 @@ def _post_section(raw: dict, strategy, team_size: int) -> dict:
     if post["genome"] == "center" and strategy.center(jax.eval_shape(strategy.init, jax.random.key(0),
                                                                       strategy.default_params())) is None:
         raise ConfigError(f"'post.genome = \"center\"': strategy {strategy.name!r} has no centre (use \"best\")")
+    if post["genome"] == "last" and strategy.last_best(jax.eval_shape(strategy.init, jax.random.key(0),
+                                                                       strategy.default_params())) is None:
+        raise ConfigError(f"'post.genome = \"last\"': strategy {strategy.name!r} keeps no best of the last "
+                          f"generation (use \"best\")")  # fmt: skip
     return post
 
 
@@ -446,6 +450,15 @@ def _best_genomes(exp: Experiment, state) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(theta), np.asarray(fitness)
 
 
+def _last_genomes(exp: Experiment, state) -> tuple[np.ndarray, np.ndarray]:
+    """The best genome(s) of the last generation and their fitness: f32[(R,) dim], f32[(R,)]."""
+    if exp.replications == 1:
+        theta, fitness = exp.strategy.last_best(state.strategy_state)
+    else:
+        theta, fitness = jax.vmap(exp.strategy.last_best)(state.strategy_state)
+    return np.asarray(theta), np.asarray(fitness)
+
+
 def _center_genomes(exp: Experiment, state) -> np.ndarray:
     if exp.replications == 1:
         return np.asarray(exp.strategy.center(state.strategy_state))
@@ -579,7 +592,10 @@ def _post_evaluate(exp: Experiment, state, out_dir: Path, best_fitness: np.ndarr
     """Each replication's genome over ``post.episodes`` fresh episodes -> post.jsonl; their mean."""
     post = exp.config["post"]
     genome = post["genome"]
-    theta = _best_genomes(exp, state)[0] if genome == "best" else _center_genomes(exp, state)
+    if genome == "last":
+        theta, best_fitness = _last_genomes(exp, state)
+    else:
+        theta = _best_genomes(exp, state)[0] if genome == "best" else _center_genomes(exp, state)
     theta = np.atleast_2d(theta)
     seed = post.get("seed", exp.seed + 1)  # episodes the evolution never saw
     fitness, components = jax.device_get(post_evaluate(exp.task, theta, jax.random.key(seed), post["episodes"],

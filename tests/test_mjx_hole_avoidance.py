@@ -118,9 +118,16 @@ def test_ground_sensors_see_holes_in_the_right_sensor(task, pose_data, start, ob
     expected = np.ones((4, 4))
     expected[3, 3] = 0.0
     np.testing.assert_array_equal(ground, expected)
-    # In e1 the floor is flat everywhere.
-    ground = np.asarray(observe(jax.random.key(1), e2_world(task, start, data, t=3)))[:, :4]
+    # In e1 the s-bots run on the room's floor, drop below the arena: flat everywhere.
+    e1 = line_qpos(task, x3 - 1.5 * SPACING, 0.28)
+    e1 = e1.at[int(task.swarm.root_qpos[0]) + 2].add(-task.drop)
+    ground = np.asarray(observe(jax.random.key(1), e2_world(task, start, pose_data(e1), t=3)))[:, :4]
     np.testing.assert_array_equal(ground, 1.0)
+    # The geometric model ("rule") sees the same, on a plane that is flat in e1.
+    rule = HoleAvoidance(hole_model="rule", fall_rule="body", ground_noise=0.0, traction_noise=0.0)
+    rule_data = rule.pose_data(line_qpos(task, x3 - 1.5 * SPACING, 0.28, headings=[0, 0, 0, math.pi / 2]))
+    np.testing.assert_array_equal(np.asarray(rule.ground_readings(jax.random.key(1), e2_world(rule, start, rule_data))), expected)
+    np.testing.assert_array_equal(np.asarray(rule.ground_readings(jax.random.key(1), e2_world(rule, start, rule_data, t=3))), 1.0)
     # The open border: s-bot 3 at x = 1.47, its two front sensors look beyond x = 1.5.
     data = pose_data(line_qpos(task, 1.47 - 1.5 * SPACING, 0.0))
     ground = np.asarray(observe(jax.random.key(1), e2_world(task, start, data)))[:, :4]
@@ -134,31 +141,49 @@ def test_ground_sensors_see_holes_in_the_right_sensor(task, pose_data, start, ob
 
 
 def test_fall_detection_and_freezing(task, pose_data, start, advance):
-    centroid = HoleAvoidance(fall_rule="centroid")
+    # The geometric rules (hole_model = "rule"), on hand-set poses.
+    body = HoleAvoidance(hole_model="rule", fall_rule="body")
     safe = pose_data(line_qpos(task, 0.28 - 1.5 * SPACING, 0.28))  # a sensor over the hole, no s-bot
     end_over = pose_data(line_qpos(task, 0.31 - 1.5 * SPACING, 0.31))  # s-bot 3's centre over the hole
     centre_over = pose_data(line_qpos(task, 0.6, 0.6, chain_yaw=0.7))
     off_arena = pose_data(line_qpos(task, 1.4, 0.0, chain_yaw=0.1))  # s-bot 3 beyond x = 1.5
     deep = pose_data(line_qpos(task, 0.37 - 1.5 * SPACING, 0.37))  # s-bot 3's centre 7 cm into the hole
-    fallen = jax.jit(task.fallen)
-    assert task.fall_rule == "body"
-    assert [bool(fallen(d)) for d in (safe, end_over, deep, centre_over, off_arena)] == [False, False, True, True, True]
-    sbot = HoleAvoidance(fall_rule="sbot")
+    assert [bool(body.fallen(d)) for d in (safe, end_over, deep, centre_over, off_arena)] == [False, False, True, True, True]
+    sbot = HoleAvoidance(hole_model="rule", fall_rule="sbot")
     assert [bool(sbot.fallen(d)) for d in (safe, end_over, deep, centre_over, off_arena)] == [False, True, True, True, True]
+    centroid = HoleAvoidance(hole_model="rule", fall_rule="centroid")
     assert [bool(centroid.fallen(d)) for d in (safe, end_over, deep, centre_over)] == [False, False, False, True]
+    with pytest.raises(ValueError, match="height"):
+        HoleAvoidance(hole_model="rule", fall_rule="height")
+
+    # The physics (the default): a fall is a chassis fall_depth below its rest height,
+    # wherever the pose is (only the physics puts an s-bot below the floor).
+    assert (task.hole_model, task.fall_rule) == ("physics", "height")
+    z = int(task.swarm.root_qpos[0]) + 2
+
+    def lowered(qpos, dz):
+        return pose_data(qpos.at[z].add(-dz))
+
+    level = line_qpos(task, 0.31 - 1.5 * SPACING, 0.31)  # s-bot 3 over the hole, held level by its links
+    sagging = lowered(level, task.fall_depth - 0.005)
+    dropped = lowered(level, task.fall_depth + 0.005)
+    tipped = line_qpos(task, 0.0, 0.0)
+    tipped = tipped.at[z + 1 : z + 5].set(jnp.asarray([math.cos(0.1), 0.0, math.sin(0.1), 0.0]))  # 11.5° about y
+    fallen = jax.jit(task.fallen)
+    assert [bool(fallen(d)) for d in (pose_data(level), sagging, dropped, pose_data(tipped))] == [False, False, True, True]
 
     world = e2_world(task, start, safe)
     world = advance(world, safe)
     assert bool(world.alive)
-    world = advance(world, end_over)  # partly suspended: not a fall
+    world = advance(world, sagging)
     assert bool(world.alive)
-    world = advance(world, deep)
+    world = advance(world, dropped)
     assert not bool(world.alive) and int(world.t) == task.e1_steps + 3
     frozen = advance(world, safe)  # after the fall the world keeps the pose it fell in
     assert not bool(frozen.alive) and int(frozen.t) == task.e1_steps + 4
-    np.testing.assert_array_equal(np.asarray(frozen.data.qpos), np.asarray(deep.qpos))
-    # In e1 there are no holes.
-    assert bool(advance(e2_world(task, start, safe, t=0), deep).alive)
+    np.testing.assert_array_equal(np.asarray(frozen.data.qpos), np.asarray(dropped.qpos))
+    # In e1 nothing falls (the s-bots run on the room's floor, below the arena).
+    assert bool(advance(e2_world(task, start, safe, t=0), dropped).alive)
 
 
 def test_switch_from_e1_to_e2(task, pose_data, start, advance):

@@ -74,3 +74,24 @@ def test_stages_switch_task_keys_on_one_strategy_state(tmp_path):
     assert abs(rows[-1]["best/true"] - rows[-1]["fitness_best"]) < 1e-3 * abs(rows[-1]["fitness_best"])
     # the resolved config keeps its stages and builds again
     assert experiment.build(json.loads((tmp_path / "s" / "config.json").read_text())).stages[0][0] == 4
+
+
+def test_post_evaluates_the_best_of_the_last_generation(tmp_path):
+    # The swarm-bot papers' choice: "the best individual of the last generation", not the best ever.
+    exp = experiment.build(config.load("noisy_rosenbrock_ga", overrides=[*BASE, "replications=2", "post.episodes=3",
+                                                                         "post.genome=last"]))  # fmt: skip
+    experiment.run(exp, tmp_path / "r", draw=False)
+    rows = read_metrics(tmp_path / "r" / "metrics.jsonl")
+    post = [json.loads(x) for x in (tmp_path / "r" / "post.jsonl").read_text().splitlines()]
+    for p in post:
+        last = [r for r in rows if r["replication"] == p["replication"]][-1]
+        assert p["genome"] == "last" and p["generation"] == 6
+        np.testing.assert_allclose(p["fitness_during_evolution"], last["fitness_best"], rtol=1e-6)  # this generation's best
+        assert last["fitness_best"] <= last["best_so_far"]
+    # A strategy that keeps no last generation's best refuses it at build time.
+    try:
+        experiment.build(config.load("rastrigin_openai_es", overrides=["post.episodes=2", "post.genome=last"]))
+    except config.ConfigError as e:
+        assert "last" in str(e)
+    else:
+        raise AssertionError("openai_es accepted post.genome = last")

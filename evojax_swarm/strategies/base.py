@@ -99,6 +99,11 @@ class Strategy:
         """The strategy's reported best: (theta f32[dim], its fitness estimate)."""
         return state.best_theta, state.best_fitness
 
+    def last_best(self, state: Any) -> tuple[Array, Array] | None:
+        """The best of the generation told last, (theta f32[dim], its fitness), for
+        strategies that keep it (else None)."""
+        return None
+
     def check_params(self, params: Any) -> None:
         """Raise ValueError (one line, naming the field) for impossible tunable numbers."""
 

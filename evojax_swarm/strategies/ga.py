@@ -270,12 +270,16 @@ class GeneticStrategy(Strategy):
 class GAState:
     """``population [pop_size, genome_dim]``: what the next ``ask`` returns.
     ``best_theta f32[dim]`` / ``best_fitness f32``: best sample ever seen (init ``-inf``).
+    ``last_theta`` / ``last_fitness``: the best of the generation told last (the
+    swarm-bot papers post-evaluate "the best individual of the last generation").
     """
 
     population: Array
     generation: Array
     best_theta: Array
     best_fitness: Array
+    last_theta: Array
+    last_fitness: Array
 
 
 @register_strategy("ga")
@@ -296,7 +300,12 @@ class GA(GeneticStrategy):
             generation=jnp.zeros((), jnp.int32),
             best_theta=jnp.zeros((self.dim,), jnp.float32),
             best_fitness=jnp.full((), -jnp.inf, jnp.float32),
+            last_theta=jnp.zeros((self.dim,), jnp.float32),
+            last_fitness=jnp.full((), -jnp.inf, jnp.float32),
         )
+
+    def last_best(self, state: GAState) -> tuple[Array, Array]:
+        return state.last_theta, state.last_fitness
 
     def ask(self, key: Array, state: GAState, params: GAParams) -> tuple[Array, GAState]:
         # The population was bred in the previous tell; nothing random is left to do.
@@ -314,5 +323,7 @@ class GA(GeneticStrategy):
             generation=state.generation + 1,
             best_theta=best_theta,
             best_fitness=best_fitness,
+            last_theta=self.decode(genomes[order[:1]])[0],
+            last_fitness=fitness[order[0]],
         )
         return state, {**fitness_summary(fitness), "best_fitness": best_fitness}

@@ -29,15 +29,18 @@ ground sensors' noise, the wheel speed on our wheel radius) is listed in
 
 from __future__ import annotations
 
+import json
+import math
 from pathlib import Path
 
 import numpy as np
 
 from evojax_swarm.studies.base import Claim, Profile, Sample, Study, StudyContext, register_study
-from evojax_swarm.studies.runner import run_scenario
+from evojax_swarm import experiment
+from evojax_swarm.studies.runner import load_study_scenario, run_scenario
 from evojax_swarm.studies.swarmbot_common import EVOLUTION, read_last_generation, read_post, write_posteval_table
 
-__all__ = ["STUDY", "CLAIMS", "TABLE_1", "run", "measure"]
+__all__ = ["STUDY", "CLAIMS", "TABLE_1", "run", "measure", "exploration_bound"]
 
 SCENARIO = "hole_avoidance"
 
@@ -67,9 +70,91 @@ CLAIMS: tuple[Claim, ...] = (
 )  # fmt: skip
 
 
+def exploration_bound(
+    arena_size: float = 3.0,
+    hole_size: float = 0.6,
+    hole_offset: float = 0.6,
+    zone_size: float = 0.6,
+    path_length: float = 3.0,
+    turn_radius: float = 0.0,
+) -> dict:
+    """The most zones a swarm-bot centroid can visit in e2 without falling, and its path.
+
+    The centroid starts at the arena centre and moves at most ``path_length`` (the
+    paper's 0.15 m/s for T_e2 = 200 cycles of 100 ms: 3 m); it may not cross a hole or
+    the border (a rigid chain tips once its centroid is over the edge, see
+    tests/test_terrain.py) but may run along their edges, touching the zones behind
+    them. A point on a zone line touches the zones on both sides, a grid vertex four,
+    so the best paths run between grid vertices: a depth-first search over polylines
+    through the vertices of the zone grid. ``turn_radius`` > 0 charges a turn of angle
+    a as a path of a x turn_radius (a chain turning in place at top speed, its end
+    s-bots ``turn_radius`` from the centroid). An upper bound on F_x = zones / n_zones:
+    a real chain also needs room to turn and its first heading is random.
+    """
+    half, n = arena_size / 2, int(round(arena_size / zone_size))
+    holes = [(sx * hole_offset, sy * hole_offset) for sx in (-1, 1) for sy in (-1, 1)] if hole_size > 0 else []
+
+    def admissible(x, y, eps=1e-9):
+        if abs(x) > half + eps or abs(y) > half + eps:
+            return False
+        return not any(abs(x - hx) < hole_size / 2 - eps and abs(y - hy) < hole_size / 2 - eps for hx, hy in holes)
+
+    def samples(p, q):
+        k = max(2, int(math.dist(p, q) / 0.005) + 1)
+        return [(p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1])) for t in np.linspace(0.0, 1.0, k)]
+
+    def touched(p, q, eps=1e-6):
+        out = set()
+        for x, y in samples(p, q):
+            fx, fy = (x + half) / zone_size, (y + half) / zone_size
+            for i in {math.floor(fx + eps), math.floor(fx - eps)}:
+                for j in {math.floor(fy + eps), math.floor(fy - eps)}:
+                    if 0 <= i < n and 0 <= j < n:
+                        out.add((i, j))
+        return frozenset(out)
+
+    points = [(0.0, 0.0)] + [(-half + zone_size * i, -half + zone_size * j) for i in range(n + 1) for j in range(n + 1)]
+    points = [p for k, p in enumerate(points) if admissible(*p) and p not in points[:k]]
+    moves = {a: [] for a in range(len(points))}
+    for a, p in enumerate(points):
+        for b, q in enumerate(points):
+            if a != b and all(admissible(*s) for s in samples(p, q)):
+                moves[a].append((b, math.dist(p, q), math.atan2(q[1] - p[1], q[0] - p[0]), touched(p, q)))
+    best = {"zones": 0, "path": []}
+
+    def dfs(node, used, zones, heading, path):
+        if len(zones) > best["zones"]:
+            best.update(zones=len(zones), path=list(path))
+        for b, d, h, z in moves[node]:
+            turn = 0.0 if heading is None else abs(math.remainder(h - heading, 2 * math.pi)) * turn_radius
+            if used + d + turn > path_length + 1e-9 or z <= zones:
+                continue
+            dfs(b, used + d + turn, zones | z, h, path + [b])
+
+    dfs(0, 0.0, touched((0.0, 0.0), (0.0, 0.0)), None, [0])
+    return {"zones": best["zones"], "n_zones": n * n, "f_x": best["zones"] / (n * n), "path_length": path_length,
+            "turn_radius": turn_radius, "path": [[round(c, 4) for c in points[i]] for i in best["path"]]}
+
+
+def write_exploration_bound(out: Path, task) -> list[dict]:
+    """``exploration_bound.json``: the bound for the task's arena, with free turns and with
+    turns in place (end s-bots 1.5 link spacings from the centroid)."""
+    length = task.max_wheel_speed * task.geometry.wheel_radius * task.e2_steps * task.control_dt
+    spacing = 2 * task.geometry.turret_radius + task.link_gap
+    radius = (task.n_agents - 1) / 2 * spacing if task.formation == "line" else 0.0
+    rows = [exploration_bound(task.arena_size, task.hole_size, task.hole_offset, task.zone_size, length, r)
+            for r in (0.0, radius)]  # fmt: skip
+    (out / "exploration_bound.json").write_text(json.dumps(rows, indent=1) + "\n")
+    return rows
+
+
 def run(ctx: StudyContext) -> None:
     out = ctx.out_dir
     run_scenario(ctx, SCENARIO, sub=EVOLUTION)
+    task = experiment.build(load_study_scenario(ctx, SCENARIO)).task  # cached models: no new compile
+    for row in write_exploration_bound(out, task):
+        ctx.progress(f"exploration bound (turns charged at {row['turn_radius']:.3f} m): {row['zones']} of "
+                     f"{row['n_zones']} zones, F_x <= {row['f_x']:.2f}")
     post = read_post(out)
     if post is None:
         return

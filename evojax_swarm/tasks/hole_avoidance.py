@@ -33,6 +33,16 @@ What the paper fixes, and where it is here
   between holes). ``hole_offset = 0.75`` gives that layout. Outside the arena is a
   drop too (the border is open: Fig. 3a's "square arena without holes, but with
   open borders" is the same arena with ``hole_size = 0``).
+- The holes are real (``hole_model = "physics"``, the default): the arena is a floor
+  of 9 static boxes (:mod:`evojax_swarm.physics.mjx.terrain`) with nothing over a hole
+  or beyond the open border, and ``drop`` = 30 cm below it the room's floor. An
+  s-bot that drives over an edge loses a wheel's or a caster's support and is held by
+  the rigid links ("rigid connections serve as support for those s-bots that are
+  suspended over the gap"), or the chain tips and falls, by the contact physics alone;
+  a hanging s-bot still steers through its turret-chassis motor (the chassis turns
+  under the turret even when no wheel touches the floor, as the paper says the motor is
+  there for). ``hole_model = "rule"`` is the earlier geometric model (a flat plane, holes
+  as a test on positions), kept for comparison.
 - Ground sensors: "4 ground sensors, which are infrared proximity sensors evenly
   distributed around the chassis of the s-bot and pointed toward the ground"
   (also TSMC-B Fig. 1: "four proximity sensors oriented toward the ground" on the
@@ -42,10 +52,13 @@ What the paper fixes, and where it is here
   meets an edge at an angle learns on which side it is) on a circle of
   ``ground_sensor_radius`` = 6 cm around the chassis centre, just outside the
   wheels (±4.5 cm) and the turret (5.8 cm), so an edge is seen before a wheel
-  reaches it (Fig. 1b draws them as "lines exiting from the s-bot"). A sensor reads
-  1 where the point of the floor below it exists and 0 over a hole or outside the
-  arena, plus uniform noise in ±``ground_noise`` (clipped to [0, 1]): an IR sensor
-  pointed at the floor sees a step in reflected light at an edge.
+  reaches it (Fig. 1b draws them as "lines exiting from the s-bot"). Each is a ray
+  (``mjx.ray``) cast from the plane of the wheel axles down the chassis' z axis onto
+  the terrain: it reads 1 where a floor is within ``ground_sensor_range`` = 5 cm along
+  the ray (the arena is 2.2 cm below the axles) and 0 over a hole or beyond the
+  border (the room's floor is 30 cm down), plus uniform noise in ±``ground_noise``
+  (clipped to [0, 1]): an IR sensor pointed at the floor sees a step in reflected
+  light at an edge. A tilted chassis tilts its rays.
 - Fitness, per epoch: F_e = (F_e1 + F_e2) / 2 with two sub-epochs run back to back
   in one episode of ``n_steps = e1_steps + e2_steps = 150 + 200`` cycles of 100 ms:
   e1 (cycles 0-149): flat ground without holes or border, chassis randomly
@@ -59,21 +72,22 @@ What the paper fixes, and where it is here
 
 Where the paper is silent (our assumptions)
 -------------------------------------------
-- *What a fall is.* The floor here is MuJoCo's flat plane everywhere; holes exist
-  only geometrically. The paper's swarm-bot is not lost when one s-bot's centre
-  passes an edge: "rigid connections serve as support for those s-bots that are
-  suspended over the gap", an s-bot changes direction "even when partially
-  suspended", and of Fig. 3d it notes that no s-bot was "completely pushed out of the
-  arena". So by default (``fall_rule="body"``) the swarm-bot has fallen once an
-  s-bot is wholly beyond an edge (its chassis centre farther than the turret radius,
-  5.8 cm, from any floor) or the swarm-bot's centroid is over a hole or outside the
-  arena (the rigid chain tips). ``fall_rule="sbot"`` (any chassis centre over a
-  hole or outside) is the strict alternative: with the ground sensors 4.2 cm ahead of
-  the centre, it leaves a chain at 0.15 m/s about 3 cycles between the first reading
-  and the fall (how the two rules compare in evolution is in
-  ``benchmarks/results/NOTES.md``). ``fall_rule="centroid"`` alone is the permissive one. Within the 5.8 cm band our wheels keep their traction over the
-  edge. Once fallen, the world is frozen (the physics state of the fall is kept for
-  the remaining steps: a masked fixed-length scan) and scoring stops.
+- *What a fall is.* The paper's swarm-bot is not lost when one s-bot's centre passes
+  an edge: rigid links hold s-bots "suspended over the gap", an s-bot changes direction
+  "even when partially suspended", and of Fig. 3d it notes that no s-bot was
+  "completely pushed out of the arena". With real holes a hanging s-bot stays level,
+  held by its links, and the chain tips once its centroid is past an edge. So
+  (``fall_rule = "height"``) the swarm-bot has fallen once any chassis is more than
+  ``fall_depth`` = 3 cm below its rest height: a chain that tips drops its leading
+  s-bot by that within a control step or two, a hanging s-bot held level never does
+  (tests/test_terrain.py drives a chain over the border: level with two s-bots wholly
+  beyond it, fallen when its centroid is 0-5 cm past it). Once fallen, the world is
+  frozen (the physics state of the fall is kept for the remaining steps: a masked
+  fixed-length scan) and scoring stops. With ``hole_model = "rule"`` the geometric
+  rules apply: ``"body"`` (an s-bot wholly beyond an edge, its chassis centre farther
+  than the turret radius from any floor, or the centroid over a hole), ``"sbot"``
+  (any chassis centre over a hole), ``"centroid"``; how they compare in evolution is
+  in ``benchmarks/results/NOTES.md``.
 - *Zones visited by whom.* The paper: "the arena is virtually divided in 25 square
   zones of 60 cm side. The genotype is rewarded proportionally to the percentage
   of visited zones" (details in its ref. [11], not available). By default
@@ -83,7 +97,11 @@ Where the paper is silent (our assumptions)
   0.52 m long sweeps a band up to two zones wide). The 4 hole zones cannot be
   visited without a fall, and at 0.15 m/s for 20 s a swarm-bot covers 3 m, so
   F_x of any walk is far below 1 (a straight one from the centre: 6 zones, 0.24,
-  by the centroid).
+  by the centroid; the best possible, a path along the hole edges through the corners
+  of 4 zones, 12 zones, 0.48: :func:`evojax_swarm.studies.hole_avoidance.exploration_bound`).
+- *F_e1 capped at 1.* The centroid of a chain whose wheels turn at most w_M cannot move
+  faster than w_M r_w, so the cap binds only on numerical slips; kept so that F_e1 is
+  the paper's fraction of D_M whatever the physics does.
   Table 1's 0.58-0.69 with F_e1 near 0.85 needs F_x of 0.3-0.5, 8-12 zones: the
   paper's count or normalisation must have differed, so Table 1 cannot be compared
   one-to-one. Its footnote 4 says the theoretical maximum is missed only through
@@ -91,7 +109,10 @@ Where the paper is silent (our assumptions)
   zones full marks (F_x = min(1, visited / n); 6 is what a 3 m path from the centre
   along the corridors reaches by the centroid). The component ``zones`` is the raw
   count, whatever the normalisation.
-- *e1 arena.* "a flat environment": unbounded flat ground, ground sensors read 1.
+- *e1 arena.* "a flat environment": the room's floor, an unbounded plane ``drop`` below
+  the arena (with ``hole_model = "rule"``, the plane everywhere); ground sensors read 1.
+- *The drop, the sensor range and the fall depth* (30 cm, 5 cm, 3 cm) are ours; the paper
+  gives none. Any drop deeper than the sensor range and an s-bot's height reads the same.
 - *Ground sensor noise* (5%, uniform) mirrors the traction sensor's; the paper
   gives none. Traction saturation and noise are the coordinated-motion ones.
 - *Epochs.* M = 5 epochs per genotype, stated by the paper; post-evaluation over
@@ -110,8 +131,12 @@ import jax
 import jax.numpy as jnp
 from mujoco import mjx
 
+import mujoco
+import numpy as np
+
 from evojax_swarm import struct
-from evojax_swarm.physics.mjx import sensors, stepping
+from evojax_swarm.physics.mjx import formations as formations_lib
+from evojax_swarm.physics.mjx import sensors, stepping, terrain
 from evojax_swarm.tasks.base import register_task
 from evojax_swarm.tasks.coordinated_motion import CoordinatedMotion
 
@@ -119,7 +144,8 @@ Array = jax.Array
 
 __all__ = ["HoleAvoidance", "HoleWorld", "on_ground", "floor_distance", "zone_of"]
 
-FALL_RULES = ("body", "sbot", "centroid")
+HOLE_MODELS = ("physics", "rule")
+FALL_RULES = ("height", "body", "sbot", "centroid")
 ZONE_RULES = ("centroid", "sbot")
 
 
@@ -204,7 +230,11 @@ class HoleAvoidance(CoordinatedMotion):
     ground_sensor_radius: float = 0.06  # m from the chassis centre
     ground_sensor_angles: tuple[float, ...] = (45.0, 135.0, 225.0, 315.0)  # degrees, chassis frame
     ground_noise: float = 0.05  # uniform, fraction of full scale
-    fall_rule: str = "body"
+    hole_model: str = "physics"  # "physics": an arena of boxes over a drop; "rule": a flat plane, holes as geometry
+    drop: float = 0.3  # m: depth of the room's floor below the arena (physics); e1 runs down there
+    ground_sensor_range: float = 0.05  # m along the ray: the IR sensor sees a floor this close (physics)
+    fall_depth: float = 0.03  # m: fallen once a chassis is this far below its rest height (fall_rule "height")
+    fall_rule: str = "height"
     zone_rule: str = "centroid"  # who visits a zone: the swarm-bot's centroid, or any s-bot ("sbot")
     zones_full: int = 0  # zones worth F_x = 1 (F_x = min(1, visited / zones_full)); 0: all of them (25)
 
@@ -223,6 +253,14 @@ class HoleAvoidance(CoordinatedMotion):
             raise ValueError(f"zones_full must be >= 0 (0: every zone of the arena), got {self.zones_full}")
         if self.fall_rule not in FALL_RULES:
             raise ValueError(f"fall_rule must be one of {FALL_RULES}, got {self.fall_rule!r}")
+        if self.hole_model not in HOLE_MODELS:
+            raise ValueError(f"hole_model must be one of {HOLE_MODELS}, got {self.hole_model!r}")
+        if self.fall_rule == "height" and self.hole_model != "physics":
+            raise ValueError('fall_rule "height" needs hole_model = "physics" (with "rule" nothing falls)')
+        if self.ground_sensor_range <= 0 or self.fall_depth <= 0:
+            raise ValueError("ground_sensor_range and fall_depth must be > 0")
+        if self.hole_model == "physics" and self.drop <= 0.15:
+            raise ValueError(f"drop must be > 0.15 m (an s-bot must fit under the arena in e1), got {self.drop}")
         if self.arena_size <= 0 or self.zone_size <= 0:
             raise ValueError("arena_size and zone_size must be > 0")
         ratio = self.arena_size / self.zone_size
@@ -245,6 +283,32 @@ class HoleAvoidance(CoordinatedMotion):
     @property
     def obs_dim(self) -> int:
         return len(self.ground_sensor_angles) + 4
+
+    @property
+    def terrain(self) -> terrain.Terrain | None:
+        """The arena as geometry (``hole_model = "physics"``), else ``None`` (a flat plane)."""
+        if self.hole_model != "physics":
+            return None
+        return terrain.hole_arena(self.arena_size, self.hole_size, self.hole_offset, self.drop, self.geometry.friction)
+
+    @property
+    def swarm(self) -> formations_lib.SwarmModel:
+        flat = super().swarm
+        if self.hole_model != "physics":
+            return flat
+        return formations_lib.build(
+            flat.formation, flat.geometry, flat.links, self.physics_dt, pivot_range=flat.pivot_range,
+            terrain=self.terrain,
+        )
+
+    @functools.cached_property
+    def rest_chassis_z(self) -> float:
+        """Height of the chassis origins (the wheel axles) at rest on the arena, m."""
+        sw = self.swarm
+        data = mujoco.MjData(sw.model)
+        data.qpos[:] = sw.qpos_rest
+        mujoco.mj_kinematics(sw.model, data)
+        return float(np.mean(data.xpos[sw.chassis_body, 2]))
 
     @property
     def n_zones(self) -> int:
@@ -286,16 +350,39 @@ class HoleAvoidance(CoordinatedMotion):
         offsets = self.ground_sensor_radius * jnp.stack([jnp.cos(angles), jnp.sin(angles)], axis=-1)
         return xy[:, None, :] + offsets
 
+    def ground_rays(self, data: mjx.Data, front: Array) -> Array:
+        """f32[n, n_sensors]: distance along each ground sensor's ray to the terrain (``inf``
+        beyond ``ground_sensor_range``). The rays start on the circle of
+        ``ground_sensor_radius`` in the plane of the wheel axles and point down the chassis' z."""
+        chassis = jnp.asarray(self.swarm.chassis_body)
+        angles = jnp.radians(jnp.asarray(self.ground_sensor_angles))[None, :] + jnp.where(front < 0, math.pi, 0.0)[:, None]
+        local = self.ground_sensor_radius * jnp.stack([jnp.cos(angles), jnp.sin(angles), jnp.zeros_like(angles)], -1)
+        mat = data.xmat[chassis]  # f32[n, 3, 3]
+        points = data.xpos[chassis][:, None, :] + jnp.einsum("nij,nkj->nki", mat, local)
+        frames = jnp.broadcast_to(mat[:, None], points.shape[:2] + (3, 3))
+        return terrain.ray_down(self.mjx_model, data, points, frames, self.ground_sensor_range)
+
     def ground_readings(self, key: Array, world: HoleWorld) -> Array:
-        """f32[n, n_sensors] in [0, 1]: 1 over the floor, 0 over a hole (e2 only), plus noise."""
-        points = self.ground_sensor_points(world.data, world.front)
-        ground = jax.vmap(jax.vmap(self._on_ground))(points)
-        ground = jnp.where(world.t >= self.e1_steps, ground, True)  # e1: flat ground everywhere
+        """f32[n, n_sensors] in [0, 1]: 1 over the floor, 0 over a hole, plus noise.
+
+        ``hole_model = "physics"``: a floor within ``ground_sensor_range`` along the sensor's
+        ray (the room's floor ``drop`` below the arena is out of range; in e1 the s-bots
+        run on it and see it). ``"rule"``: the geometric floor test, flat ground in e1.
+        """
+        if self.hole_model == "physics":
+            ground = jnp.isfinite(self.ground_rays(world.data, world.front))
+        else:
+            points = self.ground_sensor_points(world.data, world.front)
+            ground = jax.vmap(jax.vmap(self._on_ground))(points)
+            ground = jnp.where(world.t >= self.e1_steps, ground, True)  # e1: flat ground everywhere
         noise = jax.random.uniform(key, ground.shape, minval=-self.ground_noise, maxval=self.ground_noise)
         return jnp.clip(ground.astype(jnp.float32) + noise, 0.0, 1.0)
 
     def fallen(self, data: mjx.Data) -> Array:
-        """bool[]: the swarm-bot has lost its floor (see ``fall_rule``)."""
+        """bool[]: the swarm-bot has lost its floor (see ``fall_rule``; only meaningful in e2)."""
+        if self.fall_rule == "height":
+            z = data.xpos[jnp.asarray(self.swarm.chassis_body), 2]
+            return jnp.any(z < self.rest_chassis_z - self.fall_depth)
         xy, _ = self.sbot_frames(data)
         if self.fall_rule == "sbot":
             return ~jnp.all(jax.vmap(self._on_ground)(xy))
@@ -333,8 +420,12 @@ class HoleAvoidance(CoordinatedMotion):
     def reset(self, key: Array) -> HoleWorld:
         k_e1, k_e2 = jax.random.split(key)
         w = super().reset(k_e1)  # e1: the coordinated-motion start (random chassis, chain along x)
+        data = w.data
+        if self.hole_model == "physics":  # e1 on the room's floor, drop below the arena
+            z = jnp.asarray(self.swarm.root_qpos) + 2
+            data = data.replace(qpos=data.qpos.at[z].add(-self.drop))
         return HoleWorld(
-            data=w.data,
+            data=data,
             front=w.front,
             start=w.start,
             inversions=w.inversions,

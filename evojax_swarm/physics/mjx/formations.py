@@ -58,6 +58,8 @@ from evojax_swarm.physics.mjx.sbot import (
     sbot_xml,
     sbot_sensor_xml,
 )
+from evojax_swarm.physics.mjx import terrain as terrain_lib
+from evojax_swarm.physics.mjx.terrain import Terrain
 
 __all__ = [
     "Formation",
@@ -270,6 +272,7 @@ def swarm_mjcf(
     timestep: float = 0.01,
     contact_timeconst: float = 0.04,
     pivot_range: float | None = SEMIRIGID_PIVOT_DEG,
+    terrain: Terrain | None = None,
 ) -> str:
     """The whole swarm-bot as one MJCF document (all s-bots facing +x at ``qpos0``).
 
@@ -280,6 +283,9 @@ def swarm_mjcf(
 
     ``pivot_range`` (``semirigid`` only): how far linked s-bots pivot on the gripping
     point, degrees either way; ``None`` (or 180) for the free pivot (see the module doc).
+
+    ``terrain``: an arena floor with holes over a lower plane
+    (:mod:`evojax_swarm.physics.mjx.terrain`); ``None`` is the flat plane ``z = 0``.
     """
     if links not in LINKS:
         raise ValueError(f"links must be one of {LINKS}, got {links!r}")
@@ -337,19 +343,25 @@ def swarm_mjcf(
                 f'    <connect body1="turret{a}" body2="{target}" anchor="{anchor[0]:.6g} {anchor[1]:.6g} 0"/>\n'
             )
     equality = f"  <equality>\n{''.join(equalities)}  </equality>\n" if equalities else ""
+    asset = f"  <asset>\n{terrain.asset_xml()}  </asset>\n" if terrain is not None else ""
+    ground = (
+        terrain.worldbody_xml()
+        if terrain is not None
+        else f'    <geom name="floor" type="plane" size="0 0 0.05" friction="{g.friction:.6g} 0.005 0.0001" condim="3" '
+        f'contype="{GROUND}" conaffinity="0" rgba="0.8 0.8 0.75 1"/>\n'
+    )
     return f"""<mujoco model="swarmbot_{formation.name}_{links}">
   <compiler angle="degree" autolimits="true"/>
   <option timestep="{timestep:.6g}" integrator="Euler" cone="pyramidal" solver="Newton" iterations="1" ls_iterations="4">
     <flag eulerdamp="disable"/>
   </option>
   <visual><global offwidth="640" offheight="480"/></visual>
-  <default>
+{asset}  <default>
     <geom solref="{contact_timeconst:.6g} 1"/>
   </default>
   <worldbody>
     <light pos="0 0 3" dir="0 0 -1" directional="true"/>
-    <geom name="floor" type="plane" size="0 0 0.05" friction="{g.friction:.6g} 0.005 0.0001" condim="3" contype="{GROUND}" conaffinity="0" rgba="0.8 0.8 0.75 1"/>
-{''.join(bodies)}
+{ground}{''.join(bodies)}
   </worldbody>
 {equality}  <actuator>
 {''.join(actuators)}  </actuator>
@@ -388,6 +400,7 @@ class SwarmModel:
     sensor_adr: np.ndarray  # i32[n]
     object_body: int  # -1 without object
     qpos_rest: np.ndarray  # f64[nq]: qpos0 settled on the floor (0.5 s of C MuJoCo, motors off)
+    terrain: Terrain | None = None  # the arena (None: the flat plane z = 0)
 
     @property
     def n_robots(self) -> int:
@@ -402,13 +415,22 @@ def build(
     timestep: float = 0.01,
     contact_timeconst: float = 0.04,
     pivot_range: float | None = SEMIRIGID_PIVOT_DEG,
+    terrain: Terrain | None = None,
 ) -> SwarmModel:
-    """Compile ``formation`` (cached: the same arguments give the same object)."""
+    """Compile ``formation`` (cached: the same arguments give the same object).
+
+    With a ``terrain``, the rest pose is settled on its arena at the origin (which must
+    be floor)."""
     if links != "semirigid" or (pivot_range is not None and pivot_range >= 180):
         pivot_range = None  # only semi-rigid links pivot; 180 degrees is the free pivot
-    xml = swarm_mjcf(formation, geometry, links, timestep, contact_timeconst, pivot_range)
+    xml = swarm_mjcf(formation, geometry, links, timestep, contact_timeconst, pivot_range, terrain)
     tree = links == "semirigid" and pivot_range is not None
     model = mujoco.MjModel.from_xml_string(xml)
+    if terrain is not None:  # MJX's broad phase: only the sphere-box pairs that can touch at once
+        pairs = terrain_lib.max_geom_pairs(model, terrain)
+        if pairs is not None:
+            xml = xml.replace("</mujoco>", f'  <custom><numeric name="max_geom_pairs" data="{pairs}"/></custom>\n</mujoco>')
+            model = mujoco.MjModel.from_xml_string(xml)
     n = formation.n_robots
 
     def ids(kind, names):
@@ -450,4 +472,5 @@ def build(
         sensor_adr=model.sensor_adr[sensor].astype(np.int32),
         object_body=mujoco.mj_name2id(model, B, "object") if formation.has_object else -1,
         qpos_rest=rest.qpos.copy(),
+        terrain=terrain,
     )
