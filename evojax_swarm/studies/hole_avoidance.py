@@ -29,20 +29,34 @@ ground sensors' noise, the wheel speed on our wheel radius) is listed in
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
+import time
 from pathlib import Path
 
 import numpy as np
 
 from evojax_swarm.studies.base import Claim, Profile, Sample, Study, StudyContext, register_study
 from evojax_swarm import experiment
+from evojax_swarm.config import ConfigError
+from evojax_swarm.io.report import markdown_table
+from evojax_swarm.studies.coordinated_motion import record_trials
 from evojax_swarm.studies.runner import load_study_scenario, run_scenario
-from evojax_swarm.studies.swarmbot_common import EVOLUTION, read_last_generation, read_post, write_posteval_table
+from evojax_swarm.studies.swarmbot_common import (
+    EVOLUTION,
+    figure,
+    read_jsonl,
+    read_last_generation,
+    read_post,
+    write_jsonl,
+    write_posteval_table,
+)
 
-__all__ = ["STUDY", "CLAIMS", "TABLE_1", "run", "measure", "exploration_bound"]
+__all__ = ["STUDY", "CLAIMS", "TABLE_1", "run", "measure", "exploration_bound", "generalize"]
 
 SCENARIO = "hole_avoidance"
+GENERALIZATION = "hole_avoidance_generalization"
 
 #: Table 1: "Mean performance of the best individuals for each replication of the experiment,
 #: averaged over 100 epochs" (replications 1-10; the best, 7, in bold)
@@ -148,8 +162,107 @@ def write_exploration_bound(out: Path, task) -> list[dict]:
     return rows
 
 
+def _condition_task(base, fields: dict, e2_steps: int):
+    """The evolution's task with a condition's fields, e2 only (one e1 cycle: the test
+    starts at the arena centre)."""
+    try:
+        return dataclasses.replace(base, e1_steps=1, e2_steps=e2_steps, **fields)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"generalization condition {fields}: {e}") from None
+
+
+def generalize(out_dir: Path, base_task, theta: np.ndarray, conditions: dict[str, dict], run: list[str],
+               n_trials: int, e2_steps: int, seed: int, progress=print, resume: bool = False) -> list[dict]:
+    """§4: ``theta`` in each condition of ``run`` over ``n_trials`` trials of ``e2_steps``
+    cycles from the arena centre: falls, the centroid's path length until the fall (or
+    the end) and the zones visited. Writes ``generalization.{jsonl,md,png}`` after every
+    condition; with ``resume`` the conditions already there for this controller are kept."""
+    out_dir = Path(out_dir)
+    unknown = [c for c in run if c not in conditions]
+    if unknown:
+        raise ConfigError(f"generalization: unknown conditions {unknown} (known: {', '.join(conditions)})")
+    records = [r for r in read_jsonl(out_dir / "generalization.jsonl")
+               if resume and np.allclose(r.get("genome", []), theta, atol=1e-6) and r.get("e2_steps") == e2_steps]
+    paths_file = out_dir / "generalization_paths.npz"
+    paths = dict(np.load(paths_file)) if resume and paths_file.exists() else {}
+    for name in run:
+        if any(r["condition"] == name for r in records):
+            progress(f"generalization: {name}: done, kept")
+            continue
+        task = _condition_task(base_task, conditions[name], e2_steps)
+        t = time.perf_counter()
+        fitness, comps, traj = record_trials(task, theta, n_trials, seed)
+        wall = time.perf_counter() - t
+        centre = traj["centre"][:, 1:]  # after the one e1 cycle: f[n_trials, e2_steps, 2]
+        alive = np.asarray(comps["survival"]).reshape(-1) > 0.5
+        # After a fall the world is frozen: the path ends there.
+        path = np.sum(np.linalg.norm(np.diff(centre, axis=1), axis=-1), axis=1)
+        zones = np.asarray(comps["zones"]).reshape(-1)
+        rec = {"condition": name, "n_trials": n_trials, "e2_steps": e2_steps, "falls": int(np.sum(~alive)),
+               "path_m_mean": float(np.mean(path)), "path_m_std": float(np.std(path)),
+               "zones_mean": float(np.mean(zones)), "zones_std": float(np.std(zones)), "wall_s": wall,
+               "fields": conditions[name], "genome": np.asarray(theta, np.float64).tolist()}  # fmt: skip
+        records.append(rec)
+        paths[f"{name}/centre"] = centre.astype(np.float32)
+        paths[f"{name}/alive"] = alive
+        order = {c: i for i, c in enumerate(run)}
+        records.sort(key=lambda r: order.get(r["condition"], len(order)))
+        write_jsonl(out_dir / "generalization.jsonl", records)
+        np.savez(paths_file, **paths)
+        progress(f"generalization: {name}: {rec['falls']} falls in {n_trials} trials, path "
+                 f"{rec['path_m_mean']:.2f} m, {rec['zones_mean']:.1f} zones, {wall:.0f} s")  # fmt: skip
+        _write_generalization(out_dir, records, paths, base_task)
+    return records
+
+
+def _write_generalization(out_dir: Path, records: list[dict], paths: dict, base_task) -> None:
+    from matplotlib import patches
+
+    rows = [[r["condition"], f"{r['falls']} / {r['n_trials']}", f"{r['path_m_mean']:.2f} ± {r['path_m_std']:.2f}",
+             f"{r['zones_mean']:.1f} ± {r['zones_std']:.1f}"] for r in records]  # fmt: skip
+    text = (f"# Generalization (§4, Fig. 3): the best controller, {records[0]['n_trials']} trials of "
+            f"{records[0]['e2_steps']} cycles from the arena centre\n\n"
+            + markdown_table(["condition", "falls", "centroid path (m)", "zones visited"], rows)
+            + "\nThe paper shows these as pictures without numbers; trajectories in generalization.png.\n")
+    (out_dir / "generalization.md").write_text(text)
+    fig, axes = figure(len(records), width=3.2, height=3.4)
+    for ax, r in zip(axes, records):
+        fields = r["fields"]
+        a = base_task.arena_size / 2
+        ax.add_patch(patches.Rectangle((-a, -a), 2 * a, 2 * a, fc="0.93", ec="0.5"))
+        h, o = fields.get("hole_size", base_task.hole_size) / 2, base_task.hole_offset
+        if h > 0:
+            for sx in (-1, 1):
+                for sy in (-1, 1):
+                    ax.add_patch(patches.Rectangle((sx * o - h, sy * o - h), 2 * h, 2 * h, fc="k"))
+        for x, y, rad in fields.get("obstacles", ()):
+            ax.add_patch(patches.Circle((x, y), rad, fc="0.55"))
+        if fields.get("walls"):
+            ax.add_patch(patches.Rectangle((-a, -a), 2 * a, 2 * a, fill=False, ec="0.3", lw=3))
+        centre, alive = paths.get(f"{r['condition']}/centre"), paths.get(f"{r['condition']}/alive")
+        for c, ok in zip(centre if centre is not None else [], alive if alive is not None else []):
+            ax.plot(c[:, 0], c[:, 1], lw=0.7, color="tab:blue" if ok else "tab:red")
+            if not ok:
+                ax.plot(c[-1, 0], c[-1, 1], "x", color="tab:red", ms=4)
+        ax.set_xlim(-a - 0.3, a + 0.3)
+        ax.set_ylim(-a - 0.3, a + 0.3)
+        ax.set_aspect("equal")
+        ax.set_title(f"{r['condition']}\n{r['falls']}/{r['n_trials']} falls", fontsize=8)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.tight_layout()
+    fig.savefig(out_dir / "generalization.png", dpi=120)
+
+
+def _split_overrides(ctx: StudyContext) -> tuple[StudyContext, StudyContext]:
+    mine = tuple(o for o in ctx.overrides if o.strip().startswith("experiment."))
+    rest = tuple(o for o in ctx.overrides if o not in mine)
+    return dataclasses.replace(ctx, overrides=rest), dataclasses.replace(ctx, overrides=mine, replications=None)
+
+
 def run(ctx: StudyContext) -> None:
     out = ctx.out_dir
+    ctx, generalization_ctx = _split_overrides(ctx)
     run_scenario(ctx, SCENARIO, sub=EVOLUTION)
     task = experiment.build(load_study_scenario(ctx, SCENARIO)).task  # cached models: no new compile
     for row in write_exploration_bound(out, task):
@@ -160,8 +273,13 @@ def run(ctx: StudyContext) -> None:
         return
     write_posteval_table(out, post, CLAIMS[0].spread, "10 controllers, Table 1", SCENARIO)
     best = int(np.argmax(post.means))
-    np.save(out / "best_controller.npy", np.atleast_2d(np.load(out / EVOLUTION / "post_genome.npy"))[best])
+    theta = np.atleast_2d(np.load(out / EVOLUTION / "post_genome.npy"))[best]
+    np.save(out / "best_controller.npy", theta)
     ctx.progress(f"post-evaluation: the best controller is replication {best} ({post.means[best]:.3f})")
+    params = load_study_scenario(generalization_ctx, GENERALIZATION)["experiment"]
+    if params["run"]:
+        generalize(out, task, theta, params["conditions"], list(params["run"]), params["n_trials"],
+                   params["e2_steps"], params["trial_seed"], progress=ctx.progress, resume=ctx.resume)  # fmt: skip
 
 
 def measure(out_dir: Path) -> dict[str, Sample]:
@@ -190,12 +308,12 @@ STUDY = register_study(Study(
     title="Hole avoidance by a swarm-bot of four linked s-bots: evolution and post-evaluation (Table 1)",
     paper="Trianni, Nolfi & Dorigo 2006",
     claims=CLAIMS,
-    scenarios=(SCENARIO,),
+    scenarios=(SCENARIO, GENERALIZATION),
     replications="10 evolutions (paper, default: the paper's \"replicated ... 10 times\"); 2 (quick)",
     post_evaluation="each replication's best-ever genome over 100 fresh epochs ([post] of the scenario, epochs "
                     "from seed + 1)",
     outputs=("evolution/ (a run directory of the one run loop)", "posteval.md", "posteval.png",
-             "best_controller.npy"),
+             "best_controller.npy", "exploration_bound.json", "generalization.{jsonl,md,png}"),
     profiles={
         "quick": Profile("CI-sized: 2 replications x 2 generations of 2 + 2-cycle epochs (one physics step a "
                          "cycle), 2 post-evaluation epochs; its cost is the MJX compiles", replications=2),

@@ -235,6 +235,8 @@ class HoleAvoidance(CoordinatedMotion):
     ground_sensor_range: float = 0.05  # m along the ray: the IR sensor sees a floor this close (physics)
     fall_depth: float = 0.03  # m: fallen once a chassis is this far below its rest height (fall_rule "height")
     fall_rule: str = "height"
+    walls: bool = False  # §4, Fig. 3b: walls around the arena (physics only)
+    obstacles: tuple[tuple[float, float, float], ...] = ()  # §4, Fig. 3c: cylinders (x, y, radius), m
     zone_rule: str = "centroid"  # who visits a zone: the swarm-bot's centroid, or any s-bot ("sbot")
     zones_full: int = 0  # zones worth F_x = 1 (F_x = min(1, visited / zones_full)); 0: all of them (25)
 
@@ -243,6 +245,9 @@ class HoleAvoidance(CoordinatedMotion):
             raise ValueError(f"e1_steps and e2_steps must be >= 1, got {self.e1_steps} and {self.e2_steps}")
         object.__setattr__(self, "n_steps", self.e1_steps + self.e2_steps)
         object.__setattr__(self, "ground_sensor_angles", tuple(float(a) for a in self.ground_sensor_angles))
+        object.__setattr__(self, "obstacles", tuple(tuple(float(v) for v in o) for o in self.obstacles))
+        if any(len(o) != 3 or o[2] <= 0 for o in self.obstacles):
+            raise ValueError("obstacles must be (x, y, radius) triples with radius > 0")
         if not self.ground_sensor_angles:
             raise ValueError("ground_sensor_angles must name at least one sensor")
         if self.ground_sensor_radius < 0 or self.ground_noise < 0:
@@ -259,6 +264,8 @@ class HoleAvoidance(CoordinatedMotion):
             raise ValueError('fall_rule "height" needs hole_model = "physics" (with "rule" nothing falls)')
         if self.ground_sensor_range <= 0 or self.fall_depth <= 0:
             raise ValueError("ground_sensor_range and fall_depth must be > 0")
+        if (self.walls or self.obstacles) and self.hole_model != "physics":
+            raise ValueError('walls and obstacles need hole_model = "physics"')
         if self.hole_model == "physics" and self.drop <= 0.15:
             raise ValueError(f"drop must be > 0.15 m (an s-bot must fit under the arena in e1), got {self.drop}")
         if self.arena_size <= 0 or self.zone_size <= 0:
@@ -289,7 +296,8 @@ class HoleAvoidance(CoordinatedMotion):
         """The arena as geometry (``hole_model = "physics"``), else ``None`` (a flat plane)."""
         if self.hole_model != "physics":
             return None
-        return terrain.hole_arena(self.arena_size, self.hole_size, self.hole_offset, self.drop, self.geometry.friction)
+        return terrain.hole_arena(self.arena_size, self.hole_size, self.hole_offset, self.drop, self.geometry.friction,
+                                  self.walls, self.obstacles)  # fmt: skip
 
     @property
     def swarm(self) -> formations_lib.SwarmModel:

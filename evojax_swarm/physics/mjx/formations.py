@@ -219,7 +219,7 @@ def _spanning_tree(formation: Formation):
     return root, {v: p for v, p in parent.items() if p is not None}, closing
 
 
-def _pivot_tree(formation, g, pivot_range, timeconst, object_geom, equalities) -> str:
+def _pivot_tree(formation, g, pivot_range, timeconst, object_geom, equalities, bump=False) -> str:
     """The semi-rigid swarm-bot as a kinematic tree with limited pivots (see module doc)."""
     if not 0 < pivot_range < 180:
         raise ValueError(f"pivot_range must be in (0, 180) degrees, or 180 or None (free), got {pivot_range}")
@@ -230,7 +230,7 @@ def _pivot_tree(formation, g, pivot_range, timeconst, object_geom, equalities) -
     for v, (p, _) in parent.items():
         children[p].append(v)
     # Unlinked turrets can only meet in a loop, or when pivots fold a line onto itself.
-    bits = BODY if (closing or pivot_range > 60) else 0
+    bits = BODY if (closing or pivot_range > 60 or bump) else 0
     limit = f'limited="true" range="{-pivot_range:.6g} {pivot_range:.6g}" solreflimit="{timeconst:.6g} 1"'
 
     def centre(v):
@@ -310,7 +310,9 @@ def swarm_mjcf(
         # would carry most of the swarm-bot's weight (12 of 27 N) and its
         # friction would pin the swarm-bot to the floor.
         centre = pos.mean(axis=0)
-        parts = [sbot_xml(i, (pos[i, 0] - centre[0], pos[i, 1] - centre[1], 0.0), g, free=False) for i in range(n)]
+        bump = BODY if terrain is not None and terrain.has_obstacles else 0  # turrets against walls, obstacles
+        parts = [sbot_xml(i, (pos[i, 0] - centre[0], pos[i, 1] - centre[1], 0.0), g, free=False, turret_contype=bump,
+                          turret_conaffinity=bump) for i in range(n)]  # fmt: skip
         if formation.has_object:
             parts.append(f"""
     <body name="object" pos="{-centre[0]:.6g} {-centre[1]:.6g} {h - zt:.6g}">
@@ -322,9 +324,10 @@ def swarm_mjcf(
       <freejoint name="swarmbot"/>{''.join(parts)}
     </body>""")
     elif links == "semirigid" and pivot_range is not None and pivot_range < 180:
-        bodies.append(_pivot_tree(formation, g, pivot_range, contact_timeconst, object_geom, equalities))
+        bump = terrain is not None and terrain.has_obstacles
+        bodies.append(_pivot_tree(formation, g, pivot_range, contact_timeconst, object_geom, equalities, bump))
     else:
-        bits = BODY if links == "semirigid" else 0
+        bits = BODY if links == "semirigid" or (terrain is not None and terrain.has_obstacles) else 0
         for i in range(n):
             bodies.append(sbot_xml(i, (pos[i, 0], pos[i, 1], zt), g, free=True, turret_contype=bits, turret_conaffinity=bits))
         if formation.has_object:

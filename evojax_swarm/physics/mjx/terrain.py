@@ -92,13 +92,25 @@ class Terrain:
 
     ``floor``: rectangles of the arena floor (top at ``z = 0``, ``thickness`` thick);
     ``drop``: depth of the room's floor below the arena (a plane). Empty ``floor``
-    means no arena: the plane at ``z = 0`` is the only floor.
+    means no arena: the plane at ``z = 0`` is the only floor. ``walls``: around the
+    arena's border; ``cylinders``: obstacles standing on the floor. Both touch the
+    s-bots' turrets only (collision bit 2): MJX has no cylinder-box collision, so a wall
+    is a horizontal capsule at turret height along each side (capsule-cylinder is
+    supported), ``obstacle_height`` tall at most.
     """
 
     floor: tuple[Rect, ...] = ()
     drop: float = 0.3
     thickness: float = 0.05
     friction: float = 0.6
+    walls: bool = False  # §4, Fig. 3b: "walls surrounding the arena"
+    cylinders: tuple[tuple[float, float, float], ...] = ()  # §4, Fig. 3c: (x, y, radius) obstacles
+    obstacle_height: float = 0.1
+
+    @property
+    def has_obstacles(self) -> bool:
+        """Walls or cylinders: the turrets must collide (collision bit 2)."""
+        return self.walls or bool(self.cylinders)
 
     def __post_init__(self):
         if self.floor and self.drop <= self.thickness + 0.1:
@@ -115,6 +127,7 @@ class Terrain:
         return (
             '    <material name="room" rgba="0.55 0.55 0.5 1"/>\n'
             '    <material name="arena" rgba="0.85 0.85 0.8 1"/>\n'
+            '    <material name="wall" rgba="0.5 0.4 0.3 1"/>\n'
         )
 
     def worldbody_xml(self) -> str:
@@ -127,6 +140,25 @@ class Terrain:
                 f'    <geom name="arena{i}" type="box" pos="{(x0 + x1) / 2:.6g} {(y0 + y1) / 2:.6g} {-t:.6g}" '
                 f'size="{(x1 - x0) / 2:.6g} {(y1 - y0) / 2:.6g} {t:.6g}" {f} material="arena"/>\n'
             )
+        w = f'friction="{self.friction:.6g} 0.005 0.0001" condim="3" contype="2" conaffinity="2" group="{TERRAIN_GROUP}"'
+        if self.walls and self.floor:
+            x0, y0 = min(r[0] for r in self.floor), min(r[1] for r in self.floor)
+            x1, y1 = max(r[2] for r in self.floor), max(r[3] for r in self.floor)
+            r = self.obstacle_height / 2
+            for i, (ax, ay, bx, by) in enumerate(
+                ((x0 - r, y0 - r, x1 + r, y0 - r), (x0 - r, y1 + r, x1 + r, y1 + r),
+                 (x0 - r, y0 - r, x0 - r, y1 + r), (x1 + r, y0 - r, x1 + r, y1 + r))
+            ):  # fmt: skip
+                out.append(
+                    f'    <geom name="wall{i}" type="capsule" fromto="{ax:.6g} {ay:.6g} {r:.6g} {bx:.6g} {by:.6g} {r:.6g}" '
+                    f'size="{r:.6g}" {w} material="wall"/>\n'
+                )
+        h = self.obstacle_height / 2
+        for i, (x, y, radius) in enumerate(self.cylinders):
+            out.append(
+                f'    <geom name="obstacle{i}" type="cylinder" pos="{x:.6g} {y:.6g} {h:.6g}" size="{radius:.6g} {h:.6g}" '
+                f'{w} material="wall"/>\n'
+            )
         return "".join(out)
 
 
@@ -136,13 +168,17 @@ def hole_arena(
     hole_offset: float = 0.6,
     drop: float = 0.3,
     friction: float = 0.6,
+    walls: bool = False,
+    cylinders: tuple[tuple[float, float, float], ...] = (),
 ) -> Terrain:
     """The hole-avoidance arena: a square of ``arena_size`` with 4 square holes of
-    ``hole_size`` centred at (±hole_offset, ±hole_offset), open borders."""
+    ``hole_size`` centred at (±hole_offset, ±hole_offset); open borders unless ``walls``;
+    ``cylinders`` (x, y, radius) stand on it."""
     if arena_size <= 0 or hole_size < 0:
         raise ValueError("arena_size must be > 0 and hole_size >= 0")
     holes = _holes(arena_size, hole_size, hole_offset)
-    return Terrain(floor=floor_rectangles(arena_size, holes), drop=drop, friction=friction)
+    return Terrain(floor=floor_rectangles(arena_size, holes), drop=drop, friction=friction, walls=walls,
+                   cylinders=tuple(tuple(float(v) for v in c) for c in cylinders))
 
 
 def ray_down(m: mjx.Model, d: mjx.Data, points: jax.Array, frames: jax.Array, max_range: float) -> jax.Array:
