@@ -132,3 +132,16 @@ def test_a_chain_hangs_from_its_links_then_falls_over_the_border(drive_off):
     f_c = int(np.argmax(np.any(z_c < rest - task.fall_depth, axis=1)))
     assert abs(f_mjx - f_c) <= 1
     np.testing.assert_allclose(xy_mjx[: min(f_mjx, f_c)], xy_c[: min(f_mjx, f_c)], atol=0.01)
+
+
+def test_exploration_bound_of_the_papers_arena():
+    from evojax_swarm.studies.hole_avoidance import exploration_bound
+
+    free = exploration_bound()  # 3 m from the centre (0.15 m/s for 20 s), turns free
+    assert (free["zones"], free["n_zones"]) == (12, 25) and free["f_x"] == 0.48
+    path = np.asarray(free["path"])
+    assert np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)) <= 3.0 + 1e-9
+    assert exploration_bound(turn_radius=0.204)["zones"] == 10  # turning in place costs time
+    assert exploration_bound(path_length=0.0)["zones"] == 1  # the start zone
+    assert exploration_bound(path_length=0.43)["zones"] == 4  # to the corner of four zones (0.424 m)
+    assert exploration_bound(hole_size=0.0)["zones"] >= free["zones"]

@@ -441,6 +441,66 @@ def semirigid_sweep(out_dir: Path, base_task, theta: np.ndarray, name: str, cond
     return records
 
 
+def object_sweep(out_dir: Path, base_task, theta: np.ndarray, name: str, condition: dict, masses: list[float],
+                 frictions: list[float], n_trials: int, n_steps: int, seed: int, progress=print,
+                 resume: bool = False) -> list[dict]:
+    """Table V's condition (``name``) with each object mass (kg) x friction with the floor,
+    the trials of :func:`generalize`: which unstated parameter of the "lightweight object"
+    decides the distance and the rotational equilibria. ``object_sweep.{jsonl,png}``."""
+    out_dir = Path(out_dir)
+    path = out_dir / "object_sweep.jsonl"
+    old = {(r["object_mass"], r["object_friction"]): r for r in read_jsonl(path)
+           if resume and _same_run(r, theta, n_trials, n_steps)}  # fmt: skip
+    records = []
+    for mass in masses:
+        for mu in frictions:
+            if (float(mass), float(mu)) in old:
+                records.append(old[(float(mass), float(mu))])
+                continue
+            fields = {**condition, "object_mass": float(mass), "object_friction": float(mu)}
+            task = _condition_task(base_task, f"object {mass:g} kg, friction {mu:g}", n_steps, fields)
+            t = time.perf_counter()
+            fitness, comps, traj = record_trials(task, theta, n_trials, seed)
+            wall = time.perf_counter() - t
+            summary = _summary(task, trial_measures(task, fitness, comps, traj))
+            rec = {"condition": name, "object_mass": float(mass), "object_friction": float(mu),
+                   **{k: summary[k] for k in ("n_trials", "n_steps", "seconds", "avg_cm", "std_cm", "se_cm", "ratio",
+                                              "rot_eq", "not_converged", "convergence_s")},
+                   "wall_s": wall, "device": device_label(), "command": command_line(),
+                   "genome": np.asarray(theta, np.float64).tolist()}  # fmt: skip
+            records.append(rec)
+            write_jsonl(path, records)
+            progress(f"object sweep: {mass:g} kg, friction {mu:g}: {rec['avg_cm']:.1f} +- {rec['std_cm']:.1f} cm, "
+                     f"rot. eq. {rec['rot_eq']}, {wall:.0f} s")  # fmt: skip
+    if records:
+        _plot_object_sweep(out_dir / "object_sweep.png", records)
+    return records
+
+
+def _plot_object_sweep(path: Path, records: list[dict]) -> None:
+    dist, roteq = _paper_row("square 4, + object", "distance"), _paper_row("square 4, + object", "rot_eq")
+    fig, axes = figure(2, 4.6, 3.8)
+    masses = sorted({r["object_mass"] for r in records})
+    for mu in sorted({r["object_friction"] for r in records}):
+        rows = sorted((r for r in records if r["object_friction"] == mu), key=lambda r: r["object_mass"])
+        m = [r["object_mass"] for r in rows]
+        axes[0].errorbar(m, [r["avg_cm"] for r in rows], yerr=[r["se_cm"] for r in rows], marker="o", capsize=2,
+                         label=f"friction {mu:g}")  # fmt: skip
+        axes[1].plot(m, [r["rot_eq"] for r in rows], marker="o", label=f"friction {mu:g}")
+    axes[0].axhspan(*dist.spread, color="tab:red", alpha=0.15, label=f"paper {dist.paper:.0f} cm (± s.e.)")
+    axes[1].axhline(roteq.paper * records[0]["n_trials"], color="tab:red", ls="--", label="paper")
+    for ax, label in zip(axes, ("distance in 25 s (cm)", f"rotational equilibria (of {records[0]['n_trials']})")):
+        ax.set_xscale("log")
+        ax.set_xticks(masses, [f"{m:g}" for m in masses])
+        ax.set_xlabel("object mass (kg)")
+        ax.set_ylabel(label)
+        ax.legend(fontsize=7)
+    axes[0].set_title(f"square 4 + object: Table V vs the object's mass and friction ({records[0]['device']})",
+                      fontsize=8)  # fmt: skip
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
 def _plot_sweep(path: Path, records: list[dict], examples: dict, out_dir: Path) -> None:
     from matplotlib import colormaps
     from matplotlib.patches import Circle
@@ -513,6 +573,11 @@ def run(ctx: StudyContext) -> None:
     if params["run"]:
         generalize(out, base, theta, params["conditions"], list(params["run"]), progress=ctx.progress,
                    resume=ctx.resume, **sizes)  # fmt: skip
+    objects = params.get("object_sweep", {})
+    if objects.get("masses") and objects.get("frictions"):
+        name = objects["condition"]
+        object_sweep(out, base, theta, name, params["conditions"][name], list(objects["masses"]),
+                     list(objects["frictions"]), progress=ctx.progress, resume=ctx.resume, **sizes)  # fmt: skip
     sweep = params["semirigid_sweep"]
     if sweep["pivot_ranges"]:
         name = sweep["condition"]

@@ -6,22 +6,34 @@ evolution (§2)
     paper's GA (mu = 100 genotypes, the lambda = 20 best x 5 offspring, 8-bit weights in
     [-10, 10], bit flips with probability 2/L, no elitism), M = 5 epochs of T_e1 = 150 +
     T_e2 = 200 cycles, F_e = (F_e1 + F_e2) / 2, 100 generations, 4 s-bots rigidly linked
-    in a line in the 3 m arena with four 60 cm holes; 10 replications ("We replicated
-    the evolutionary experiment 10 times") run together.
+    in a line in the 3 m arena with four 60 cm holes that are geometry (MJX floor boxes
+    over a drop: s-bots hang from their links and fall by physics); 10 replications
+    ("We replicated the evolutionary experiment 10 times") run together.
 post-evaluation (§3, Table 1)
     "the best individuals of the last generation of each replication", "averaged over
-    100 epochs": the scenario's ``[post]`` (episodes = 100, genome = "best") into
-    ``evolution/post.jsonl``; the GA keeps each run's best-ever genome; epochs from the
-    seed + 1, never seen in evolution, the same for every genome. ``posteval.{md,png}``
+    100 epochs": the scenario's ``[post]`` (episodes = 100, genome = "last": the best of
+    the last generation, not the best ever) into ``evolution/post.jsonl``; epochs from
+    the seed + 1, never seen in evolution, the same for every genome. ``posteval.{md,png}``
     show them beside Table 1's range.
+exploration bound (§3, footnote 4)
+    ``exploration_bound.json``: the most zones a centroid path of 3 m (0.15 m/s for
+    T_e2) can visit from the arena centre without crossing a hole or the border
+    (:func:`exploration_bound`): 12 of 25 (F_x <= 0.48) with free turns, 10 (0.40)
+    when turning in place costs its time. So F_e <= (1 + 0.48) / 2 = 0.74 with the
+    paper's "25 square zones", below footnote 4's "theoretical maximum" of 1.
+generalization (§4, Fig. 3)
+    ``scenarios/hole_avoidance_generalization.toml``: the best post-evaluated controller
+    in the arena without holes (star of 8), with walls, with cylindrical obstacles and
+    flexible links (star of 8), and as a flexible chain of 8 among the holes; falls,
+    the centroid's path and the zones visited per condition, every trajectory drawn
+    (``generalization.{jsonl,md,png}``). The paper shows pictures only: no claims.
 
 Claims: Table 1's ten means (their range, and the best one), Fig. 2a's "the average
 fitness value of the best individuals reaches the 80% of the theoretical maximum" (the
 best of the last generation, over its 5 epochs), and §3's over-estimation ("the average
 performance of every controller is lower than the average value achieved at the last
 generation", as the ratio of a genome's 100-epoch mean to its 5-epoch fitness in
-evolution < 1). The generalization tests of §4 (star formation, obstacles, flexible
-links) are pictures without numbers and are not claims here. What the paper leaves
+evolution < 1). What the paper leaves
 unstated and the task assumes (what a fall is, which zones count as visited, the
 ground sensors' noise, the wheel speed on our wheel radius) is listed in
 :mod:`evojax_swarm.tasks.hole_avoidance`.

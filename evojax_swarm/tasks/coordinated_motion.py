@@ -80,6 +80,8 @@ class CoordinatedMotion(EpisodeTask):
     traction_max: float = 4.0  # N: saturation of the traction sensor
     traction_noise: float = 0.05  # fraction of full scale, uniform
     object_radius: float = 0.1
+    object_mass: float = 0.1  # kg: "a lightweight object" (the paper gives no mass)
+    object_friction: float | None = None  # with the floor; None: the s-bots' 0.6 (the paper gives none)
     link_gap: float = 0.02  # m between linked turrets (the gripper)
     solver: str = "newton"
     solver_iterations: int = 1
@@ -105,6 +107,8 @@ class CoordinatedMotion(EpisodeTask):
             raise ValueError(f"inversion_angle must be in (0, 180) degrees, got {self.inversion_angle}")
         if not 0 < self.rearm_margin < self.inversion_angle:
             raise ValueError(f"rearm_margin must be in (0, inversion_angle), got {self.rearm_margin}")
+        if self.object_mass <= 0 or (self.object_friction is not None and self.object_friction < 0):
+            raise ValueError(f"object_mass must be > 0 and object_friction >= 0, got {self.object_mass}, {self.object_friction}")
         self.solver_options  # noqa: B018  (validates solver, jacobian, cholesky now, not at trace time)
         super().__post_init__()
 
@@ -130,7 +134,8 @@ class CoordinatedMotion(EpisodeTask):
         g = self.geometry
         n = None if self.formation in _FIXED_SIZE else self.n_agents
         if self.formation == "object":
-            shape = formations_lib.around_object(self.n_agents, self.object_radius, self.link_gap, geometry=g)
+            shape = formations_lib.around_object(self.n_agents, self.object_radius, self.link_gap, self.object_mass,
+                                                 geometry=g, object_friction=self.object_friction)  # fmt: skip
         else:
             shape = formations_lib.make_formation(self.formation, n, self.link_gap, g)
         return formations_lib.build(shape, g, self.links, self.physics_dt, pivot_range=self.pivot_range)

@@ -96,6 +96,7 @@ class Formation:
     object_radius: float = 0.0
     object_mass: float = 0.1
     object_half_height: float = 0.04
+    object_friction: float | None = None  # sliding friction with the floor (None: the s-bots' 0.6)
 
     @property
     def n_robots(self) -> int:
@@ -145,11 +146,15 @@ def around_object(
     gap: float = 0.02,
     object_mass: float = 0.1,
     geometry: SBotGeometry = SBotGeometry(),
+    object_friction: float | None = None,
 ) -> Formation:
-    """``n`` s-bots evenly around a passive cylinder, each gripping it (Fig. 17)."""
+    """``n`` s-bots evenly around a passive cylinder, each gripping it (Fig. 17). The paper
+    says only that "the tests in simulation and in reality used a lightweight object":
+    its mass (0.1 kg) and friction (that of the s-bots, 0.6) are ours."""
     r = object_radius + gap + geometry.turret_radius
     pos = tuple((r * math.cos(2 * math.pi * k / n), r * math.sin(2 * math.pi * k / n)) for k in range(n))
-    return Formation(f"object{n}", pos, tuple((k, -1) for k in range(n)), object_radius, object_mass)
+    return Formation(f"object{n}", pos, tuple((k, -1) for k in range(n)), object_radius, object_mass,
+                     object_friction=object_friction)
 
 
 FORMATIONS = {"line": line, "square": square, "star": star, "object": around_object}
@@ -298,9 +303,13 @@ def swarm_mjcf(
         actuators.append(sbot_actuator_xml(i, g))
         sensors.append(sbot_sensor_xml(i))
     h = formation.object_half_height
+    # MuJoCo takes the larger friction of two geoms unless one has priority: an object
+    # with a friction of its own gets priority over the floor (as the casters do).
+    mu = g.friction if formation.object_friction is None else formation.object_friction
+    priority = "" if formation.object_friction is None else ' priority="1"'
     object_geom = (
         f'<geom name="object" type="cylinder" size="{formation.object_radius:.6g} {h:.6g}" '
-        f'mass="{formation.object_mass:.6g}" friction="{g.friction:.6g} 0.005 0.0001" condim="3" '
+        f'mass="{formation.object_mass:.6g}" friction="{mu:.6g} 0.005 0.0001" condim="3"{priority} '
         f'contype="0" conaffinity="{GROUND}" rgba="0.4 0.5 0.8 1"/>'
     )
     if links == "rigid":
