@@ -492,6 +492,7 @@ def _plot_object_sweep(path: Path, records: list[dict]) -> None:
     for ax, label in zip(axes, ("distance in 25 s (cm)", f"rotational equilibria (of {records[0]['n_trials']})")):
         ax.set_xscale("log")
         ax.set_xticks(masses, [f"{m:g}" for m in masses])
+        ax.minorticks_off()
         ax.set_xlabel("object mass (kg)")
         ax.set_ylabel(label)
         ax.legend(fontsize=7)
