@@ -35,8 +35,11 @@ terrain's geoms (geom group :data:`TERRAIN_GROUP`).
 from __future__ import annotations
 
 import dataclasses
+
 import jax
 import jax.numpy as jnp
+import mujoco
+import numpy as np
 from mujoco import mjx
 
 __all__ = ["Terrain", "hole_arena", "floor_rectangles", "TERRAIN_GROUP", "ray_down", "max_geom_pairs"]
@@ -207,8 +210,7 @@ def max_geom_pairs(model, terrain: Terrain, margin: float = 0.3, resolution: flo
     of the boxes' centres where the distances are smallest). Every group without an
     arena box is kept whole (the bound is at least its size). ``None``: nothing to prune.
     """
-    import mujoco
-    from mujoco.mjx._src import collision_driver  # the groups MJX itself forms
+    from mujoco.mjx._src import collision_driver  # the groups MJX itself forms (private: no public API)
 
     boxes = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"arena{i}") for i in range(len(terrain.floor))]
     if not boxes:
@@ -228,8 +230,6 @@ def max_geom_pairs(model, terrain: Terrain, margin: float = 0.3, resolution: flo
 
 
 def _most_overlaps(model, boxes, radius, terrain, margin, resolution) -> int:
-    import numpy as np
-
     centres = np.asarray(model.geom_pos[boxes])  # static geoms: world frame
     rbound = np.asarray(model.geom_rbound[boxes])
     lo = min(r[0] for r in terrain.floor) - margin, min(r[1] for r in terrain.floor) - margin
