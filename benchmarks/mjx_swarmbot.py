@@ -220,6 +220,8 @@ def main(argv=None):
               "solver": options.solver,
               "iterations": options.iterations, "ls_iterations": options.ls_iterations,
               "jax": jax.__version__, "mujoco": mujoco.__version__, "terrain": args.terrain,
+              "max_geom_pairs": not args.no_prune and "max_geom_pairs" in swarm.xml,
+              "xla_flags": os.environ.get("XLA_FLAGS", ""),
               "ncon_slots": int(mjx.make_data(mjx.put_model(model))._impl.contact.dist.shape[0])}
     emit({**common, "event": "start", "batches": list(batches), "argv": sys.argv[1:],
           "loadavg": [round(x, 2) for x in os.getloadavg()]})
