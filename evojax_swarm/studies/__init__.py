@@ -22,6 +22,7 @@ MODULES = (
     "khepera_group_size",
     "khepera_noise_study",
     "khepera_obstacle_avoidance",
+    "morphobots_calibration",
     "morphobots_evolved",
     "morphobots_phototaxis",
     "morphobots_scaling",

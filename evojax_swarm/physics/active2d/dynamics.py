@@ -34,16 +34,33 @@ tumble, a tumbling disc has no self-propulsion, and its heading turns at
 ``drive * pivot_rate``. Forces still act during tumbles (the robot is pushed and
 its exoskeleton still reorients it). The phase clock runs in continuous time: a
 phase's leftover below zero is carried into the next one, so mean durations are
-not biased by ``dt``. With exponential phases a tumble turns the heading by
-``pivot_rate * T`` with ``T ~ Exp(4 s)``, 180° on average, so one tumble nearly
-decorrelates it (mean cosine ``1 / (1 + (pivot_rate tau_tumble)^2) = 0.09``): the
-MSD crosses from ballistic (``p_run v0^2 t^2``) to diffusive (``4 D t``) at
-``2 tau_run (1 + 1 / (pivot_rate tau_tumble)^2) = 4.4 s`` (4.3 s with the default
-``D_r``), with ``D = 9.0 cm^2/s`` at ``v0 = 5 cm/s``. The paper quotes a
-persistence time of about 18 s for its robots (from its Supplementary
-Materials, not available here); the main text's numbers do not give that, so
-expect this model to be less persistent, or tune ``tau_run``, ``tau_tumble``,
-``pivot_rate`` (all params). The MSD test checks the model's closed form.
+not biased by ``dt``.
+
+How far a tumble turns the heading is not given by the paper's main text (its
+Supplementary Materials, which derive tau_P ~ 18 s, are not available here).
+``Params.pivot_reversal_rate`` (gamma) reverses the pivot direction of a tumble
+still under way at rate gamma, so that a tumble is a sequence of pivots of
+random direction at 45°/s (the paper's "pivoting motions of random duration and
+random direction"); the sign is resampled each step with the exact reversal
+probability of a telegraph process, ``(1 - exp(-2 gamma dt)) / 2``. ``gamma = 0``
+(the default) is one direction per tumble: a tumble of Exp(4 s) then turns by
+180° on average. With ``a = 1/tau_run``, ``b = 1/tau_tumble``, ``w`` the pivot
+rate and ``D_r`` the rotational diffusion, the ensemble MSD crosses from
+ballistic (``p_run v0^2 t^2``, ``p_run = tau_run / (tau_run + tau_tumble)``) to
+diffusive (``4 D t``) at::
+
+    tau_P = 4 D / (p_run v0^2) = 2 / (D_r + a (1 - b / B)),
+    B = b + D_r + w^2 / (b + D_r + 2 gamma)
+
+(``b / B`` is the mean cosine of one tumble's turn; derivation and check in
+``studies/morphobots_calibration.py``). gamma = 0 gives 4.3 s for the paper's
+numbers; the calibration study fits gamma to the paper's tau_P with tau_run,
+tau_tumble and the pivot rate held at the printed values.
+
+:func:`step` is Euler–Maruyama; :func:`heun_step` is the stochastic Heun
+(predictor–corrector) step with the same noise and the same phase clock, for
+checking that the integrator does not move a result (``rollout(...,
+integrator=heun_step)``).
 
 Disc roles: ``Bodies.active`` False is a passive movable disc (no propulsion, no
 pivots). Discs whose centre enters a hole are frozen and out of play.
@@ -64,7 +81,7 @@ from .world import Params, World, frame
 
 Array = jax.Array
 
-__all__ = ["contact_forces", "velocities", "step", "rollout"]
+__all__ = ["contact_forces", "velocities", "step", "heun_step", "rollout"]
 
 
 def contact_forces(world: World, params: Params) -> tuple[Array, Array]:
@@ -106,25 +123,28 @@ def velocities(world: World, params: Params, force: Array) -> tuple[Array, Array
 
 
 def _run_and_tumble(bits, world: World, params: Params):
-    """Advance the phase clocks. One ``uint32`` per disc drives both draws: its top
-    23 bits a uniform for the next duration, its lowest bit the pivot direction."""
+    """Advance the phase clocks. One ``uint32`` per disc drives the draws: its top
+    23 bits a uniform (the next duration at a switch, else the pivot-reversal
+    test), its lowest bit the pivot direction of a new tumble."""
     left = world.phase_left - params.dt
     switch = left <= 0.0
     tumbling = world.tumbling ^ switch
     mean = jnp.where(tumbling, params.tau_tumble, params.tau_run)
+    uniform = (bits >> 9).astype(jnp.float32) * jnp.float32(2.0**-23)  # [0, 1)
     if world.spec.durations == "exponential":
-        uniform = (bits >> 9).astype(jnp.float32) * jnp.float32(2.0**-23)  # [0, 1)
         fresh = -mean * jnp.log1p(-uniform)
     else:
         fresh = mean
     left = jnp.where(switch, left + fresh, left)
     sign = jnp.where((bits & 1) == 1, 1.0, -1.0)
-    turn = jnp.where(switch & tumbling, sign, world.turn)
+    # exact for the sign of a telegraph process of rate gamma sampled every dt; 0 when gamma = 0
+    p_reverse = -0.5 * jnp.expm1(-2.0 * params.pivot_reversal_rate * params.dt)
+    reverse = tumbling & ~switch & (uniform < p_reverse)
+    turn = jnp.where(switch & tumbling, sign, jnp.where(reverse, -world.turn, world.turn))
     return tumbling, left, turn
 
 
-def step(key: Array, world: World, params: Params) -> World:
-    """Advance ``world`` by ``params.dt``; pure, jittable, vmappable over worlds."""
+def _advance(key: Array, world: World, params: Params, corrector: bool) -> World:
     k_noise, k_rt = jax.random.split(key)
     n, dt = world.spec.n_agents, params.dt
     b = params.bodies
@@ -137,6 +157,16 @@ def step(key: Array, world: World, params: Params) -> World:
     xi = jax.random.normal(k_noise, (n, 3))  # one draw: rotational, then translational
     rot_noise = jnp.sqrt(2.0 * b.rot_diffusion * dt) * xi[:, 0]
     trans_noise = jnp.sqrt(2.0 * params.trans_diffusion * dt) * xi[:, 1:]
+    if corrector:
+        # Heun: drift averaged over the start and the Euler-predicted end (additive noise,
+        # so the same increments enter both); the pivot state is that of the step's start
+        predicted = struct.replace(
+            world, position=world.position + v * dt + trans_noise, theta=world.theta + omega * dt + rot_noise
+        )
+        contact_end, overflow_end = contact_forces(predicted, params)
+        v_end, omega_end = velocities(predicted, params, contact_end + params.body_force)
+        v, omega = 0.5 * (v + v_end), 0.5 * (omega + omega_end)
+        overflow = overflow | overflow_end
     position = jnp.where(in_play[:, None], world.position + v * dt + trans_noise, world.position)
     theta = jnp.where(in_play, world.theta + omega * dt + rot_noise, world.theta)
     theta = jnp.mod(theta + jnp.pi, 2 * jnp.pi) - jnp.pi  # keep f32 resolution over long runs
@@ -161,6 +191,17 @@ def step(key: Array, world: World, params: Params) -> World:
     )
 
 
+def step(key: Array, world: World, params: Params) -> World:
+    """Advance ``world`` by ``params.dt`` (Euler–Maruyama); pure, jittable, vmappable over worlds."""
+    return _advance(key, world, params, corrector=False)
+
+
+def heun_step(key: Array, world: World, params: Params) -> World:
+    """Advance ``world`` by ``params.dt`` with the stochastic Heun step (second order in
+    the drift, two force evaluations); same keys, noise and phase clock as :func:`step`."""
+    return _advance(key, world, params, corrector=True)
+
+
 def rollout(
     key: Array,
     world: World,
@@ -169,18 +210,20 @@ def rollout(
     *,
     record_every: int = 0,
     record: Callable[[World], object] = frame,
+    integrator: Callable[[Array, World, Params], World] = step,
 ):
     """``n_steps`` steps under ``lax.scan``; returns ``(world, frames)``.
 
     With ``record_every = k > 0`` (``n_steps`` a multiple of k), ``frames`` stacks
     ``record(world)`` after steps ``k, 2k, ..., n_steps`` (default :class:`Frame`);
     with 0, ``frames`` is None. ``n_steps``, ``record_every`` and ``record`` are
-    static: ``jax.jit(rollout, static_argnames=("n_steps", "record_every", "record"))``.
-    Every step gets its own key from one split of ``key``.
+    static: ``jax.jit(rollout, static_argnames=("n_steps", "record_every", "record"))``
+    (add ``"integrator"`` to pass :func:`heun_step`). Every step gets its own key
+    from one split of ``key``.
     """
 
     def body(w, k):
-        return step(k, w, params), None
+        return integrator(k, w, params), None
 
     if record_every <= 0:
         world, _ = jax.lax.scan(body, world, jax.random.split(key, n_steps))

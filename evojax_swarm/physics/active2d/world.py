@@ -172,7 +172,10 @@ class Params:
     dt: time step (s); k_rep: disc-disc stiffness (N/m); k_wall: wall stiffness
     (N/m); trans_diffusion: D_t (m^2/s); body_force: f32[2] or f32[n, 2], external
     force on every disc (N), e.g. ``m g sin(phi)`` down an incline;
-    tau_run, tau_tumble: mean durations (s); pivot_rate: tumble turning rate (rad/s).
+    tau_run, tau_tumble: mean durations (s); pivot_rate: tumble turning rate (rad/s);
+    pivot_reversal_rate: rate (1/s) at which a tumbling disc reverses its pivot
+    direction (0: one direction per tumble, the model before the calibration of
+    ``studies/morphobots_calibration.py``; see :mod:`.dynamics`).
     """
 
     bodies: Bodies
@@ -187,6 +190,7 @@ class Params:
     tau_run: Array
     tau_tumble: Array
     pivot_rate: Array
+    pivot_reversal_rate: Array
 
 
 def make_params(
@@ -203,6 +207,7 @@ def make_params(
     tau_run=C.TAU_RUN,
     tau_tumble=C.TAU_TUMBLE,
     pivot_rate=C.PIVOT_RATE,
+    pivot_reversal_rate=0.0,
 ) -> Params:
     """Params with the defaults argued for in the module docstring."""
     f = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
@@ -219,6 +224,7 @@ def make_params(
         tau_run=f(tau_run),
         tau_tumble=f(tau_tumble),
         pivot_rate=f(pivot_rate),
+        pivot_reversal_rate=f(pivot_reversal_rate),
     )
 
 
