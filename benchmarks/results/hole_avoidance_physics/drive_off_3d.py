@@ -1,10 +1,9 @@
 """3D frames of a rigid chain of 4 s-bots driven at full speed over the open border of the
 hole-avoidance arena (C MuJoCo on the task's model, every contact pair): level while its
 first s-bots hang beyond the edge, held by the rigid links, then tipping once its centroid
-is past it. With a genome file, the recorded e2 of the hole-avoidance task instead (the
-frames around the chain's closest approach to an edge).
+is past it (CPU, Mesa EGL).
 
-    MUJOCO_GL=egl python benchmarks/results/hole_avoidance_physics/drive_off_3d.py OUT.png [GENOME.npy]
+    MUJOCO_GL=egl python benchmarks/results/hole_avoidance_physics/drive_off_3d.py OUT.png
 """
 import os
 import sys
