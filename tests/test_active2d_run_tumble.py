@@ -21,6 +21,10 @@ import pytest
 from evojax_swarm.physics import active2d as a
 from evojax_swarm.physics.active2d import constants as C
 
+# The module-scoped fixtures compile once: every test of this module runs on one xdist worker
+# (--dist loadgroup in pyproject.toml).
+pytestmark = pytest.mark.xdist_group("active2d_run_tumble")
+
 V0 = C.V0_MORPHOBOT
 D_R = 0.01
 DT = 0.01

@@ -43,6 +43,10 @@ from evojax_swarm.tasks.ant_aggregation import (
     pair_deviation,
 )
 
+# The module-scoped fixtures compile once: every test of this module runs on one xdist worker
+# (--dist loadgroup in pyproject.toml).
+pytestmark = pytest.mark.xdist_group("ant_aggregation")
+
 # Short episodes, one physics step per control step: every MJX compile here is small.
 FAST = dict(n_steps=4, n_substeps=1, control_dt=0.0165 / 4)
 RESULTS = Path(__file__).resolve().parent.parent / "benchmarks" / "results"
@@ -51,10 +55,11 @@ QUICK = ["chunk=1", "checkpoint_every=1"]
 
 
 @pytest.fixture(scope="module")
-def quick():
+def quick(quick_experiment):
     """The study's quick experiment (its task exactly the study's), built once: every run of it
-    shares one compiled generation, post-evaluation and recording."""
-    return build(load_scenario("ant_aggregation", profile="quick", overrides=QUICK))
+    shares one compiled generation, post-evaluation and recording (with tests/test_tasks.py's
+    generation of the ants: the same experiment, from tests/conftest.py)."""
+    return quick_experiment("ant_aggregation", *QUICK)
 
 
 def test_registered_with_the_paper_structure():

@@ -12,6 +12,10 @@ from mujoco import mjx
 from evojax_swarm.physics import mjx as sbots
 from evojax_swarm.physics.mjx import stepping
 
+# The module-scoped fixtures compile once: every test of this module runs on one xdist worker
+# (--dist loadgroup in pyproject.toml).
+pytestmark = pytest.mark.xdist_group("mjx_sbot")
+
 W_MAX = 3.375
 N_PULL = 60  # physics steps of 10 ms
 #: XLA options that cut CPU compile time by a third for these small test programs

@@ -45,7 +45,8 @@ def test_khepera_obstacle_avoidance_draws_its_top_view(tmp_path):
 
 
 def test_ant_tracks(tmp_path):
-    task = make_task("ant_aggregation", n_steps=4)
+    # one physics step per control step: the compiled episode holds one MJX step, not two
+    task = make_task("ant_aggregation", n_steps=4, n_substeps=1, control_dt=0.0165 / 4)
     rec = task.record(jax.random.key(0), jnp.zeros(task.dim))
     assert rec["xy"].shape[1:] == (task.n_agents, 2) and rec["alive"].shape == rec["xy"].shape[:1]
     paths = pictures.draw(task, rec, tmp_path, np.zeros(task.dim, np.float32))

@@ -24,6 +24,10 @@ import pytest
 from evojax_swarm.io import pictures, replay
 from evojax_swarm.tasks.coordinated_motion import CoordinatedMotion
 
+# The module-scoped fixtures compile once: every test of this module runs on one xdist worker
+# (--dist loadgroup in pyproject.toml).
+pytestmark = pytest.mark.xdist_group("replay")
+
 N_STEPS, EVERY = 10, 2
 # forward, turning toward the traction (inputs l, r, f, b -> left, right wheel)
 THETA = np.array([-5, 5, 0, 5, 5, -5, 0, -5, 2.0, 2.0], np.float32)

@@ -79,10 +79,17 @@ def test_episode_tasks_train_through_the_trainer():
     assert int(state.episodes) == 6 * 2 * 2
 
 
-def test_scenario_builds_a_policy_and_resolves_it():
-    if "test_walkers" not in TASKS:
-        register_task("test_walkers")(Walkers)
-    raw = {"task": {"name": "test_walkers", "n_steps": 3}, "policy": {"name": "perceptron", "activation": "tanh"},
+@pytest.fixture
+def walkers_task():
+    """``Walkers`` registered as a scenario's task for one test, then taken out of ``TASKS``
+    (the registry-driven tests, tests/test_tasks.py, test the package's tasks only)."""
+    register_task("test_walkers")(Walkers)
+    yield "test_walkers"
+    del TASKS["test_walkers"]
+
+
+def test_scenario_builds_a_policy_and_resolves_it(walkers_task):
+    raw = {"task": {"name": walkers_task, "n_steps": 3}, "policy": {"name": "perceptron", "activation": "tanh"},
            "strategy": {"name": "openai_es"}}
     exp = experiment.build(raw)
     assert exp.task.policy.activation == "tanh" and exp.strategy.dim == 2

@@ -76,7 +76,7 @@ def test_profiles_hold_the_papers_protocols():
         exp = experiment.build(config.load(name, profile="paper"))
         cfg = exp.config
         assert (cfg["replications"], cfg["generations"], cfg["trainer"]["n_trials"]) == (replications, 100, trials)
-        assert (cfg["post"]["episodes"], cfg["post"]["genome"]) == (100, "best")
+        assert (cfg["post"]["episodes"], cfg["post"]["genome"]) == (100, "last")  # "the best ... of the last generation"
         assert (cfg["strategy"]["pop_size"], cfg["strategy"]["n_parents"], cfg["strategy"]["elitism"]) == (100, 20, 0)
         assert STUDIES[name].profiles["paper"].replications == replications
         assert STUDIES[name].profiles["default"].replications == replications

@@ -6,7 +6,7 @@ import jax
 import numpy as np
 import pytest
 
-from evojax_swarm import config, experiment
+from evojax_swarm import config
 from evojax_swarm.tasks import TASKS
 
 
@@ -26,13 +26,30 @@ def _quick_scenarios() -> dict[str, str]:
 QUICK = _quick_scenarios()
 
 
+def _package_tasks() -> set[str]:
+    """The tasks the package registers (a test module may register a throw-away task of its own)."""
+    return {name for name, factory in TASKS.items() if factory.__module__.split(".")[0] == "evojax_swarm"}
+
+
 def test_every_task_has_a_quick_scenario():
-    assert set(TASKS) <= set(QUICK), f"tasks without a scenario with [profile.quick]: {sorted(set(TASKS) - set(QUICK))}"
+    tasks = _package_tasks()
+    assert tasks >= {"sphere", "khepera_obstacle_avoidance", "ant_aggregation"}, sorted(tasks)  # the registry is read
+    assert tasks <= set(QUICK), f"tasks without a scenario with [profile.quick]: {sorted(tasks - set(QUICK))}"
 
 
-@pytest.mark.parametrize("task_name", sorted(TASKS))
-def test_one_compiled_generation_and_no_recompile(task_name):
-    exp = experiment.build(config.load(QUICK[task_name], profile="quick", overrides=["chunk=1"]))
+#: one generation a chunk, saved after each (tests/test_ant_aggregation.py builds the ants' so too)
+ONE_GENERATION_CHUNKS = ("chunk=1", "checkpoint_every=1")
+#: tasks whose quick experiment another test module shares (tests/conftest.py's quick_experiment):
+#: run on that module's xdist worker, so the compiled generation serves both
+SHARED = {"ant_aggregation": "ant_aggregation"}
+
+
+@pytest.mark.parametrize("task_name", [
+    pytest.param(name, marks=pytest.mark.xdist_group(SHARED[name])) if name in SHARED else name
+    for name in sorted(_package_tasks())
+])  # fmt: skip
+def test_one_compiled_generation_and_no_recompile(task_name, quick_experiment):
+    exp = quick_experiment(QUICK[task_name], *ONE_GENERATION_CHUNKS)
     trainer = exp.trainer
     state = trainer.init(jax.random.key(0))
     state, first = trainer.run(state, 1)

@@ -19,10 +19,18 @@ def test_default_dir(monkeypatch, tmp_path):
     assert xla_cache.default_dir() == tmp_path / "evojax_swarm" / "jax"
 
 
-def test_enable_off_leaves_jax_alone(monkeypatch):
-    monkeypatch.setenv("EVOJAX_SWARM_CACHE", "0")
-    if not jax.config.jax_compilation_cache_dir:
+def test_enable_off_leaves_jax_alone(monkeypatch, tmp_path):
+    # tests/conftest.py points JAX at a session cache: set it aside (nothing compiles here)
+    session = jax.config.jax_compilation_cache_dir
+    jax.config.update("jax_compilation_cache_dir", None)
+    try:
+        monkeypatch.setenv("EVOJAX_SWARM_CACHE", "0")
         assert xla_cache.enable() is None and not jax.config.jax_compilation_cache_dir
+        # a folder already configured is left as it is
+        jax.config.update("jax_compilation_cache_dir", str(tmp_path / "set"))
+        assert xla_cache.enable(tmp_path / "other") == tmp_path / "set" and not (tmp_path / "other").exists()
+    finally:
+        jax.config.update("jax_compilation_cache_dir", session)
 
 
 def test_a_second_process_loads_the_compiled_program(tmp_path):

@@ -11,11 +11,11 @@ evolution (§II-C)
     30 replications ("replicated 30 times") run together.
 post-evaluation (§III-A)
     "the best neural controller of the last generation of each evolutionary run" tested
-    for 100 trials: the scenario's ``[post]`` (episodes = 100, genome = "best"), run by
-    the run loop at the end of the evolution into ``evolution/post.jsonl``. The GA keeps
-    each run's best-ever genome (its 5-trial fitness as lucky as the last generation's
-    best); the trials come from the seed + 1, never seen in evolution, the same trials for
-    every genome. ``posteval.{md,png}`` show them beside the paper's range.
+    for 100 trials: the scenario's ``[post]`` (episodes = 100, genome = "last": the best
+    of the last generation), run by the run loop at the end of the evolution into
+    ``evolution/post.jsonl`` (the committed run, made before "last" existed, post-evaluated
+    each run's best-ever genome); the trials come from the seed + 1, never seen in
+    evolution, the same trials for every genome. ``posteval.{md,png}`` show them beside the paper's range.
 generalization (§IV: Tables I-V, simulation columns; Fig. 10's "no limit"; Table VI)
     the best post-evaluated controller (``best_controller.npy``) with the turret's
     rotational limit and the front inversion, 20 trials of 25 s (250 cycles) in each
@@ -658,7 +658,7 @@ STUDY = register_study(Study(
     claims=CLAIMS,
     scenarios=(SCENARIO, GENERALIZATION),
     replications="30 evolutions (paper, default: the paper's \"replicated 30 times\"); 2 (quick)",
-    post_evaluation="each replication's best-ever genome over 100 fresh trials of 150 cycles ([post] of the "
+    post_evaluation="each replication's best of the last generation over 100 fresh trials of 150 cycles ([post] of the "
                     "scenario, trials from seed + 1); the best of them in each generalization condition over 20 "
                     "trials of 250 cycles with the rotational limit",
     outputs=("evolution/ (a run directory of the one run loop)", "posteval.md", "posteval.png",

@@ -322,8 +322,8 @@ STUDY = register_study(Study(
     claims=CLAIMS,
     scenarios=(SCENARIO, GENERALIZATION),
     replications="10 evolutions (paper, default: the paper's \"replicated ... 10 times\"); 2 (quick)",
-    post_evaluation="each replication's best-ever genome over 100 fresh epochs ([post] of the scenario, epochs "
-                    "from seed + 1)",
+    post_evaluation="each replication's best of the last generation over 100 fresh epochs ([post] of the scenario, "
+                    "epochs from seed + 1); the best of them in the generalization conditions of §4",
     outputs=("evolution/ (a run directory of the one run loop)", "posteval.md", "posteval.png",
              "best_controller.npy", "exploration_bound.json", "generalization.{jsonl,md,png}"),
     profiles={

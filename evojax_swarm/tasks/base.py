@@ -65,8 +65,11 @@ class Evaluator:
     @property
     def component_names(self) -> tuple[str, ...]:
         """The names of the fitness components ``evaluate`` returns."""
-        thetas = jax.ShapeDtypeStruct((self.team_size, self.dim), jnp.float32)
-        return tuple(jax.eval_shape(self.evaluate, jax.random.key(0), thetas).components)
+        try:
+            hash(self)
+        except TypeError:  # a task with unhashable fields: traced on every call
+            return _traced_component_names(self)
+        return _cached_component_names(self)
 
     @property
     def dim(self) -> int:  # pragma: no cover - abstract
@@ -88,6 +91,15 @@ class Evaluator:
         """
         del key, theta
         return None
+
+
+def _traced_component_names(task: Evaluator) -> tuple[str, ...]:
+    thetas = jax.ShapeDtypeStruct((task.team_size, task.dim), jnp.float32)
+    return tuple(jax.eval_shape(task.evaluate, jax.random.key(0), thetas).components)
+
+
+#: one trace of ``evaluate`` per task (an MJX episode traces for seconds); tasks are frozen
+_cached_component_names = functools.lru_cache(maxsize=64)(_traced_component_names)
 
 
 TASKS: dict[str, Callable[..., Evaluator]] = {}

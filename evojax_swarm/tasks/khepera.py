@@ -54,6 +54,7 @@ poses (the main noise source between evaluations, with sensor and wheel noise).
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -357,8 +358,10 @@ class KheperaObstacleAvoidance(EpisodeTask):
         }
 
 
+@functools.lru_cache(maxsize=16)
 def _recording_episode(task: KheperaObstacleAvoidance):
-    """The jitted episode behind :meth:`KheperaObstacleAvoidance.record`, every step kept."""
+    """The jitted episode behind :meth:`KheperaObstacleAvoidance.record`, every step kept
+    (one per task: a second recording of the same task reuses its executable)."""
 
     @jax.jit
     def episode(key, thetas):

@@ -399,8 +399,7 @@ class Phototaxis(EpisodeTask):
         every = max(1, self.n_steps // 200)
         while self.n_steps % every:
             every -= 1
-        run = jax.jit(lambda k, t: rollout(self, k, t, record_every=every))
-        fitness, components, frames = run(key, jnp.asarray(theta)[None])
+        fitness, components, frames = _recording_episode(self, every)(key, jnp.asarray(theta)[None])
         frames = jax.device_get(frames)
         _, params = self.system()
         lit = np.asarray(jax.vmap(lambda p: a.lit_fraction(params.light, p))(frames.position))
@@ -413,6 +412,13 @@ class Phototaxis(EpisodeTask):
             "fitness": np.asarray(fitness)[0],
             **{name: np.asarray(v)[0] for name, v in components.items()},
         }
+
+
+@functools.lru_cache(maxsize=16)
+def _recording_episode(task: Phototaxis, every: int):
+    """The jitted episode behind :meth:`Phototaxis.record` (one per task: a second recording
+    of the same task reuses its executable)."""
+    return jax.jit(lambda key, thetas: rollout(task, key, thetas, record_every=every))
 
 
 @functools.lru_cache(maxsize=32)
