@@ -5,6 +5,7 @@ from evojax_swarm.tasks import functions  # noqa: F401  (registers sphere, rastr
 from evojax_swarm.tasks import morphobots  # noqa: F401  (registers phototaxis)
 from evojax_swarm.tasks import khepera  # noqa: F401  (registers khepera_obstacle_avoidance)
 from evojax_swarm.tasks import khepera_aggregation  # noqa: F401  (registers khepera_aggregation)
+from evojax_swarm.tasks import khepera_homing  # noqa: F401  (registers khepera_homing)
 from evojax_swarm.tasks import coordinated_motion  # noqa: F401  (registers coordinated_motion; loads mujoco.mjx)
 from evojax_swarm.tasks import ant_aggregation  # noqa: F401  (registers ant_aggregation)
 from evojax_swarm.tasks import hole_avoidance  # noqa: F401  (registers hole_avoidance)
