@@ -441,28 +441,24 @@ def _eval_steps(exp: Experiment, piece: dict[str, np.ndarray]) -> np.ndarray:
     return np.zeros(np.shape(piece["generation"]))
 
 
+def _per_replication(exp: Experiment, read, state):
+    """``read(strategy_state)`` of every replication (vmapped over R), as numpy."""
+    out = read(state.strategy_state) if exp.replications == 1 else jax.vmap(read)(state.strategy_state)
+    return jax.tree.map(np.asarray, out)
+
+
 def _best_genomes(exp: Experiment, state) -> tuple[np.ndarray, np.ndarray]:
     """Best-so-far genome(s) and their fitness: f32[(R,) dim], f32[(R,)]."""
-    if exp.replications == 1:
-        theta, fitness = exp.strategy.best(state.strategy_state)
-    else:
-        theta, fitness = jax.vmap(exp.strategy.best)(state.strategy_state)
-    return np.asarray(theta), np.asarray(fitness)
+    return _per_replication(exp, exp.strategy.best, state)
 
 
 def _last_genomes(exp: Experiment, state) -> tuple[np.ndarray, np.ndarray]:
     """The best genome(s) of the last generation and their fitness: f32[(R,) dim], f32[(R,)]."""
-    if exp.replications == 1:
-        theta, fitness = exp.strategy.last_best(state.strategy_state)
-    else:
-        theta, fitness = jax.vmap(exp.strategy.last_best)(state.strategy_state)
-    return np.asarray(theta), np.asarray(fitness)
+    return _per_replication(exp, exp.strategy.last_best, state)
 
 
 def _center_genomes(exp: Experiment, state) -> np.ndarray:
-    if exp.replications == 1:
-        return np.asarray(exp.strategy.center(state.strategy_state))
-    return np.asarray(jax.vmap(exp.strategy.center)(state.strategy_state))
+    return _per_replication(exp, exp.strategy.center, state)
 
 
 def run(
