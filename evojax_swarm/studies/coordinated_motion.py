@@ -73,6 +73,7 @@ from evojax_swarm.studies.runner import load_study_scenario, run_scenario
 from evojax_swarm.studies.swarmbot_common import (
     EVOLUTION,
     canvas,
+    conditions_to_run,
     figure,
     read_jsonl,
     read_post,
@@ -315,16 +316,10 @@ def generalize(out_dir: Path, base_task, theta: np.ndarray, conditions: dict[str
     ``generalization_paths.npz`` (trial 0's paths, for the picture) after every condition;
     with ``resume`` the conditions already there (same sizes) are kept."""
     out_dir = Path(out_dir)
-    unknown = [c for c in run if c not in conditions]
-    if unknown:
-        raise ConfigError(f"generalization: unknown conditions {unknown} (known: {', '.join(conditions)})")
     records, per_trial = _old_records(out_dir, theta, n_trials, n_steps) if resume else ([], [])
+    todo, paths = conditions_to_run(out_dir, run, conditions, records, resume, progress)
     paths_file = out_dir / "generalization_paths.npz"
-    paths = dict(np.load(paths_file)) if resume and paths_file.exists() else {}
-    for name in run:
-        if any(r["condition"] == name for r in records):
-            progress(f"generalization: {name}: done, kept")
-            continue
+    for name in todo:
         task = _condition_task(base_task, name, n_steps, conditions[name])
         t = time.perf_counter()
         fitness, comps, traj = record_trials(task, theta, n_trials, seed)

@@ -57,6 +57,7 @@ from evojax_swarm.studies.coordinated_motion import record_trials
 from evojax_swarm.studies.runner import load_study_scenario, run_scenario
 from evojax_swarm.studies.swarmbot_common import (
     EVOLUTION,
+    conditions_to_run,
     figure,
     read_jsonl,
     read_last_generation,
@@ -190,17 +191,11 @@ def generalize(out_dir: Path, base_task, theta: np.ndarray, conditions: dict[str
     the end) and the zones visited. Writes ``generalization.{jsonl,md,png}`` after every
     condition; with ``resume`` the conditions already there for this controller are kept."""
     out_dir = Path(out_dir)
-    unknown = [c for c in run if c not in conditions]
-    if unknown:
-        raise ConfigError(f"generalization: unknown conditions {unknown} (known: {', '.join(conditions)})")
     records = [r for r in read_jsonl(out_dir / "generalization.jsonl")
                if resume and np.allclose(r.get("genome", []), theta, atol=1e-6) and r.get("e2_steps") == e2_steps]
+    todo, paths = conditions_to_run(out_dir, run, conditions, records, resume, progress)
     paths_file = out_dir / "generalization_paths.npz"
-    paths = dict(np.load(paths_file)) if resume and paths_file.exists() else {}
-    for name in run:
-        if any(r["condition"] == name for r in records):
-            progress(f"generalization: {name}: done, kept")
-            continue
+    for name in todo:
         task = _condition_task(base_task, conditions[name], e2_steps)
         t = time.perf_counter()
         fitness, comps, traj = record_trials(task, theta, n_trials, seed)

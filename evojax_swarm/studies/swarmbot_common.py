@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from evojax_swarm.config import ConfigError
 from evojax_swarm.io import metrics as metrics_io
 from evojax_swarm.io.report import markdown_table
 
@@ -37,6 +38,7 @@ __all__ = [
     "plain",
     "write_jsonl",
     "read_jsonl",
+    "conditions_to_run",
 ]
 
 #: the evolution's run directory inside a study run directory
@@ -181,3 +183,20 @@ def write_posteval_table(out_dir: Path, post: PostEvaluation, paper: tuple[float
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out_dir / "posteval.png", dpi=110)
+
+
+def conditions_to_run(out_dir: Path, run: list[str], conditions: dict, records: list[dict], resume: bool,
+                      progress=print) -> tuple[list[str], dict]:
+    """The generalization conditions of ``run`` not in ``records`` yet, and the kept trial
+    paths (``generalization_paths.npz`` with ``resume``). An unknown condition is a
+    one-line ConfigError."""
+    unknown = [c for c in run if c not in conditions]
+    if unknown:
+        raise ConfigError(f"generalization: unknown conditions {unknown} (known: {', '.join(conditions)})")
+    paths_file = Path(out_dir) / "generalization_paths.npz"
+    paths = dict(np.load(paths_file)) if resume and paths_file.exists() else {}
+    done = {r["condition"] for r in records}
+    for name in run:
+        if name in done:
+            progress(f"generalization: {name}: done, kept")
+    return [name for name in run if name not in done], paths
