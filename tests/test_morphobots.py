@@ -64,6 +64,23 @@ def test_phototaxis_fitness_rewards_stopping_in_the_light():
     np.testing.assert_allclose(ev.fitness, ev.components["lit_fraction"])
 
 
+def test_a_sweep_over_traced_physics_is_one_compile():
+    task = _small_task(n_steps=30)
+    base = task.physics()
+    sweep = jax.tree.map(lambda *x: jnp.stack(x), base,
+                         struct.replace(base, k_rep=jnp.float32(6.25), stopped_mobility=jnp.float32(0.1)),
+                         struct.replace(base, pivot_reversal_rate=jnp.float32(5.65), kappa=-base.kappa))  # fmt: skip
+    run = jax.jit(jax.vmap(task.evaluate_with, (None, None, 0)))
+    thetas = jnp.array([[-2.0, 1.0]])
+    first = run(jax.random.key(1), thetas, sweep)
+    assert first.fitness.shape == (3, 1) and np.all(np.isfinite(first.fitness))
+    run(jax.random.key(1), thetas, jax.tree.map(lambda x: x * 1.1, sweep))  # other values: no recompile
+    assert run._cache_size() == 1
+    # the task's own evaluate is the sweep's first entry
+    one = jax.jit(task.evaluate)(jax.random.key(1), thetas)
+    np.testing.assert_allclose(one.fitness[0], first.fitness[0, 0], rtol=1e-5)
+
+
 def test_default_scenario_builds_and_renders(tmp_path):
     raw = experiment.apply_overrides(
         experiment.load_scenario("phototaxis"),

@@ -79,22 +79,59 @@ def test_files_share_their_keys_through_extends():
 def test_phototaxis_study_writes_table_plot_and_a_fidelity_row_per_claim(tmp_path):
     study = STUDIES["morphobots_phototaxis"]
     ctx = _ctx(tmp_path, overrides=["experiment.duration=20.0", "experiment.chunk=20.0", "experiment.record_dt=5.0",
-                                    "experiment.table_minutes=[0.25]", "experiment.seeds=1",
-                                    "experiment.persistence_s=[0.0, 18.0]"])  # fmt: skip
+                                    "experiment.table_minutes=[0.25]", "experiment.seeds=1"])  # fmt: skip
+    compiled = mc._advance._cache_size()
     rows = runner.reproduce(study, ctx)
+    assert mc._advance._cache_size() - compiled <= 1  # the base and the swept setting: one executable
     assert [r["claim"] for r in rows] == [c.id for c in study.claims]
     table = (tmp_path / "morphobots_phototaxis.md").read_text()
-    assert "fronters" in table and "fidelity.md" in table
+    assert "fronters" in table and "fidelity.md" in table and "| stopmob_0.1 |" in table
     rec = [json.loads(line) for line in open(tmp_path / "morphobots_phototaxis.jsonl")]
-    assert rec[0]["t_min"] == 0.25 and 0 <= rec[0]["tau_P 18 s"]["F"]["fronter"] <= 1
-    summary = rec[-1]
-    # run-and-tumbles x designs x seeds
-    assert set(summary["F_end_seeds"]) == {"tau_run 2 s (tau_P 4.3 s)", "tau_P 18 s"}
-    assert all(len(v) == 1 for lab in summary["F_end_seeds"].values() for v in lab.values())
+    assert rec[0]["t_min"] == 0.25 and 0 <= rec[0]["F"]["fronter"] <= 1
+    summaries = [r for r in rec if r.get("summary")]
+    assert [r["setting"] for r in summaries] == ["base", "stopmob_0.1"]  # the quick profile's one sweep entry
+    assert all(len(v) == 1 for r in summaries for v in r["F_end_seeds"].values())
+    assert "tau_P 18.0 s" in summaries[0]["motion"] and summaries[0]["machine"]
     assert (tmp_path / "morphobots_phototaxis.png").read_bytes()[:4] == b"\x89PNG"
     by = {r["claim"]: r for r in rows}
     assert by["003.fig6f_early_equal"]["verdict"] == "not run"  # 10 min not reached
     assert by["003.fig6e_hollow"]["ours"]["n"] == 1
+
+
+def test_half_spot_fractions_split_the_spot_by_area():
+    rng = np.random.default_rng(0)
+    r = 0.18 * np.sqrt(rng.uniform(size=20000))
+    phi = rng.uniform(0, 2 * np.pi, 20000)
+    even = mc.half_spot_fractions(np.stack([r * np.cos(phi), r * np.sin(phi)], -1), 0.18)
+    assert even["inner_share"] == pytest.approx(0.5, abs=0.02)
+    ring = mc.half_spot_fractions(np.array([[0.17, 0.0], [0.0, -0.16], [1.0, 0.0]]), 0.18)
+    assert ring["inner_share"] == 0.0 and ring["outer_share"] == 1.0
+
+
+def test_the_studies_run_the_calibrated_tumble():
+    from evojax_swarm.tasks.morphobots import persistence_time, reversal_rate_for
+
+    robots = config.load("morphobots/robots")["experiment"]
+    gamma = reversal_rate_for(18.0, robots["tau_run"], robots["tau_tumble"], rot_diffusion=robots["rot_diffusion"])
+    assert (robots["tau_run"], robots["tau_tumble"]) == (2.0, 4.0)  # the paper's
+    assert robots["pivot_reversal_rate"] == pytest.approx(gamma, rel=1e-2)  # the calibration's output
+    assert persistence_time(reversal_rate=robots["pivot_reversal_rate"]) == pytest.approx(18.0, abs=0.1)
+    for name in ("wall", "transport", "phototaxis", "scaling", "social", "evolved", "calibration"):
+        exp = config.load(f"morphobots/{name}")["experiment"]
+        assert {k: exp[k] for k in mc.MOTION_KEYS} == {k: robots[k] for k in mc.MOTION_KEYS}, name
+
+
+def test_wall_robots_are_turned_off_discs_that_can_be_pushed(tmp_path):
+    study = STUDIES["morphobots_wall"]
+    runner.reproduce(study, _ctx(tmp_path, overrides=[
+        "experiment.duration=6.0", 'experiment.sweep=[{label = "fixed", stopped_mobility = 0.0}]']))  # fmt: skip
+    rec = {(r["setting"], r["design"]): r for r in map(json.loads, open(tmp_path / "morphobots_wall.jsonl"))}
+    assert set(rec) == {("base", "aligner"), ("base", "fronter"), ("fixed", "aligner"), ("fixed", "fronter")}
+    assert rec["base", "fronter"]["wall_shift_max_m"] > 1e-3  # pushed
+    assert rec["fixed", "fronter"]["wall_shift_max_m"] == pytest.approx(0.0, abs=1e-6)  # motors off, immovable
+    rows = morphobots_wall.wall_of_robots(0.5, 3)
+    gaps = np.linalg.norm(rows[:, None] - rows[None], axis=-1)[np.triu_indices(len(rows), 1)]
+    assert gaps.min() == pytest.approx(2 * mc.C.MORPHOBOT_RADIUS, rel=1e-5)  # tight rows, touching
 
 
 def test_scaling_run_in_pieces_keeps_earlier_sizes_with_the_same_physics(tmp_path):
@@ -119,18 +156,18 @@ def test_scaling_run_in_pieces_keeps_earlier_sizes_with_the_same_physics(tmp_pat
     assert sorted(r["n_agents"] for r in third) == [32, 32]
 
 
-def test_sensitivity_profile_sweeps_settings_without_recompiling(tmp_path):
-    sweep = '[{label = "base"}, {label = "kappa_x4", kappa_factor = 4.0}]'
+def test_sensitivity_profile_sweeps_settings_in_one_compiled_call(tmp_path):
+    sweep = '[{label = "kappa_x4", kappa_factor = 4.0}, {label = "soft", k_rep = 6.25, stopped_mobility = 0.1}]'
     ctx = _ctx(tmp_path, profile="sensitivity",
                overrides=["experiment.sizes=[16]", "experiment.seeds=1", "experiment.base_duration=8.0",
                           "experiment.chunk=8.0", "experiment.record_dt=1.0", f"experiment.sweep={sweep}"])  # fmt: skip
     compiled = mc._advance._cache_size()
     STUDIES["morphobots_scaling"].run(ctx)
-    assert mc._advance._cache_size() - compiled <= 1  # kappa is a traced param: one compile for both
+    assert mc._advance._cache_size() - compiled <= 1  # every setting a traced param of the same call
     rows = [json.loads(line) for line in open(tmp_path / "morphobots_scaling_sensitivity.jsonl")]
-    assert [r["label"] for r in rows] == ["base", "kappa_x4"]
-    assert rows[1]["kappa_aligner_per_m"] == pytest.approx(4 * rows[0]["kappa_aligner_per_m"])
-    assert rows[1]["physics"]["kappa_factor"] == 4.0 and "kappa_factor" not in rows[0]["physics"]
+    assert [r["label"] for r in rows] == ["base", "kappa_x4", "soft"]
+    assert rows[1]["kappa_factor"] == 4.0 and rows[0]["kappa_factor"] == 1.0
+    assert rows[2]["physics"]["k_rep"] == 6.25 and rows[2]["physics"]["stopped_mobility"] == 0.1
     assert (tmp_path / "morphobots_scaling_sensitivity.md").read_text().count("| kappa_x4 |") == 1
     with pytest.raises(ConfigError, match="unknown keys"):
         STUDIES["morphobots_scaling"].run(_ctx(tmp_path, "sensitivity", ['experiment.sweep=[{label = "x", kapa = 1}]']))
@@ -149,21 +186,21 @@ def _write(path, records):
     path.write_text("".join(json.dumps(mc.plain(r)) + "\n" for r in records))
 
 
-def test_wall_measure_takes_ratios_over_blocks_of_paired_encounters(tmp_path):
-    n = 16
-    along_f = np.full(n, 0.1)
+def test_wall_measure_takes_ratios_per_seed_of_paired_encounters(tmp_path):
+    seeds, per = 4, 4
+    along_f = np.full(seeds * per, 0.1)
     recs = []
     for d, along in (("aligner", 2 * along_f), ("fronter", along_f)):
-        recs.append({"experiment": "wall", "design": d, "persistence_s": 18.0, "robots": n, "censored": 0,
-                     "time_s": np.full(n, 30.0), "path_m": 3 * along, "along_m": along})  # fmt: skip
+        recs.append({"experiment": "wall", "setting": "base", "design": d, "robots": seeds * per, "seeds": seeds,
+                     "censored": 0, "time_s": np.full(seeds * per, 30.0), "path_m": 3 * along, "along_m": along})  # fmt: skip
     recs[0]["along_m"][3] = np.nan  # a robot that never arrived
     _write(tmp_path / "morphobots_wall.jsonl", recs)
     s = morphobots_wall.measure(tmp_path)
-    assert len(s["003.fig5c_path_ratio"].values) == morphobots_wall.N_BLOCKS
+    assert len(s["003.fig5c_path_ratio"].values) == seeds
     np.testing.assert_allclose(s["003.fig5c_path_ratio"].values, 2.0)
     np.testing.assert_allclose(s["003.fig5c_speed_ratio"].values, 2.0)
     np.testing.assert_allclose(s["003.fig5c_time_aligners"].values, 30.0)
-    assert s["003.fig5c_time_aligners"].unit_of_n == "encounters"
+    assert s["003.fig5c_time_aligners"].unit_of_n.startswith("seeds")
 
 
 def test_social_measure_reads_the_claims_windows_from_each_swarms_curve(tmp_path):
@@ -203,11 +240,8 @@ COMMITTED = {
     ("morphobots_wall", "morphobots_wall"): 5,
     ("morphobots_transport", "morphobots_transport"): 3,
     ("morphobots_phototaxis", "morphobots_phototaxis"): 4,
-    ("morphobots_phototaxis", "morphobots_phototaxis_stopped_mobility_0.1"): 4,
     ("morphobots_scaling", "morphobots_scaling"): 2,
-    ("morphobots_scaling", "morphobots_scaling_full"): 2,
-    ("morphobots_scaling", "morphobots_scaling_stopped_mobility_0.1"): 2,
-    ("morphobots_social", "morphobots_social"): 0,  # 40-min runs: before the claims' windows
+    ("morphobots_social", "morphobots_social"): 5,
     ("morphobots_evolved", "morphobots_evolved"): 2,
 }
 
@@ -231,4 +265,4 @@ def test_evolved_sends_experiment_keys_to_its_file_and_the_rest_to_the_training_
     assert (p.seeds, seed) == (3, 5)
     quick = _ctx(tmp_path)
     quick.replications = 2  # a training run's: an experiment's file takes none
-    assert mc.read_experiment(quick, "wall", morphobots_wall.WallParams)[0].n_robots == 16
+    assert mc.read_experiment(quick, "wall", morphobots_wall.WallParams)[0].n_robots == 4

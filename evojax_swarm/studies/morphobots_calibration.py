@@ -60,6 +60,7 @@ from evojax_swarm.physics.active2d import constants as C
 from evojax_swarm.physics.active2d.dynamics import heun_step, step
 from evojax_swarm.studies import morphobots_common as mc
 from evojax_swarm.studies.base import Claim, Profile, Sample, Study, StudyContext, register_study
+from evojax_swarm.tasks.morphobots import tau_run_for_persistence
 
 __all__ = [
     "CalibrationParams",
@@ -92,6 +93,10 @@ class CalibrationParams:
     rot_diffusion: float
     dt: float
     k_rep: float
+    tau_run: float
+    tau_tumble: float
+    pivot_reversal_rate: float  # what robots.toml gives the other studies: checked against the fit
+    stopped_mobility: float
     tau_p_target: float
     robots: int
     seeds: int
@@ -330,6 +335,20 @@ def _parameter_table(p: CalibrationParams, gamma: float) -> list[dict]:
         {"parameter": "k_rep, mobility", "value": [p.k_rep, 1.0], "unit": "N/m, m/(N s)",
          "source": "assumed (not measured by the paper; the swarm part of the integrator check only)"},
         {"parameter": "incline mu f", "value": p.incline_mu_f, "unit": "m/s", "source": "assumed (mass, mobility not given)"},
+        {"parameter": "pivot_reversal_rate in robots.toml (every other study)", "value": p.pivot_reversal_rate,
+         "unit": "1/s", "source": f"this fit, rounded (tau_P {persistence_time(p.tau_run, p.tau_tumble, reversal_rate=p.pivot_reversal_rate, rot_diffusion=p.rot_diffusion):.2f} s)"},
+        {"parameter": "stopped_mobility", "value": p.stopped_mobility, "unit": "x mobility",
+         "source": "assumed: a robot with its motors off (stopped in the light, wall robots) is the same disc; swept in the sensitivity profiles"},
+        {"parameter": "k_rep, dt (phototaxis arena, wall, social)", "value": [12.5, 0.02], "unit": "N/m, s",
+         "source": "assumed (arena.toml, wall.toml): mu k dt = 0.25 as here; k_rep swept in the sensitivity profiles"},
+        {"parameter": "arena D, spot b (N = 64)", "value": [1.5, 0.36], "unit": "m", "source": "paper ('Collective phototaxis')"},
+        {"parameter": "light threshold P_th", "value": 0.5, "unit": "reading 0..1", "source": "assumed (flat spot: any threshold between 0 and 1)"},
+        {"parameter": "wall: rows of turned-off robots", "value": 3, "unit": "", "source": "paper ('three tight rows')"},
+        {"parameter": "wall: near / leave gaps", "value": [0.012, 0.048], "unit": "m", "source": "assumed (wall.toml)"},
+        {"parameter": "transport disc radius, mobility", "value": [0.072, 0.1], "unit": "m, x", "source": "assumed (transport.toml)"},
+        {"parameter": "communication range", "value": 0.07, "unit": "m", "source": "paper (Kilobot IR, 7 cm)"},
+        {"parameter": "reward window M, sample period", "value": [60, 1.0], "unit": ", s", "source": "assumed (learning.toml; Algorithm S1 not available)"},
+        {"parameter": "policy weights", "value": "0..255 -> [-1, 1]", "unit": "", "source": "paper (0..255); the map assumed"},
     ]  # fmt: skip
 
 
@@ -339,16 +358,24 @@ def run(ctx: StudyContext) -> dict:
         ctx.progress(f"{STEM}: results present, kept")
         return {}
     t0 = time.perf_counter()
-    gamma = reversal_rate_for(p.tau_p_target, rot_diffusion=p.rot_diffusion)
+    if (p.tau_run, p.tau_tumble) != (C.TAU_RUN, C.TAU_TUMBLE):
+        ctx.progress(f"calibration: tau_run {p.tau_run} s, tau_tumble {p.tau_tumble} s differ from the paper's")
+    gamma = reversal_rate_for(p.tau_p_target, p.tau_run, p.tau_tumble, rot_diffusion=p.rot_diffusion)
+    if abs(p.pivot_reversal_rate - gamma) > 0.01 * gamma:
+        ctx.progress(f"calibration: robots.toml's pivot_reversal_rate {p.pivot_reversal_rate} is not the fit "
+                     f"{gamma:.3f}/s: the other studies run another tau_P; update robots.toml")  # fmt: skip
     keys = iter(jax.random.split(jax.random.key(seed), 64))
-    records = [{"experiment": "parameters", "table": _parameter_table(p, gamma)}]
+    records = [{"experiment": "parameters", "table": _parameter_table(p, gamma),
+                "gamma_fitted": gamma, "gamma_studies": p.pivot_reversal_rate,
+                "tau_p_studies_s": persistence_time(p.tau_run, p.tau_tumble, reversal_rate=p.pivot_reversal_rate,
+                                                    rot_diffusion=p.rot_diffusion)}]  # fmt: skip
     analytic = {
         "experiment": "analytic",
         "tau_p_gamma0_s": persistence_time(rot_diffusion=p.rot_diffusion),
         "tau_p_calibrated_s": persistence_time(reversal_rate=gamma, rot_diffusion=p.rot_diffusion),
         "d_calibrated_cm2_s": 1e4 * diffusion_constant(p.v0, reversal_rate=gamma, rot_diffusion=p.rot_diffusion),
-        "d_tau_run_8_95_cm2_s": 1e4 * diffusion_constant(p.v0, tau_run=mc.tau_run_for(18.0, p.rot_diffusion),
-                                                         rot_diffusion=p.rot_diffusion),
+        "d_tau_run_8_95_cm2_s": 1e4 * diffusion_constant(
+            p.v0, tau_run=tau_run_for_persistence(18.0, rot_diffusion=p.rot_diffusion), rot_diffusion=p.rot_diffusion),
         "d_eff_paper_cm2_s": 1e4 * D_EFF_PAPER,
         "tau_p_for_d_eff_s": 4 * D_EFF_PAPER / (C.TAU_RUN / (C.TAU_RUN + C.TAU_TUMBLE) * p.v0**2),
         "v0_for_d_eff_cm_s": 100 * math.sqrt(4 * D_EFF_PAPER / (C.TAU_RUN / (C.TAU_RUN + C.TAU_TUMBLE) * p.tau_p_target)),
@@ -420,7 +447,7 @@ def _table(p, gamma, records) -> tuple[str, str]:
         f"tau_P = {an['tau_p_gamma0_s']:.2f} s. D = p_run v0² tau_P / 4 = {an['d_calibrated_cm2_s']:.1f} cm²/s at "
         f"v0 = {100 * p.v0:g} cm/s whatever the tumble model: the paper's D_eff ~ {an['d_eff_paper_cm2_s']:.2f} cm²/s "
         f"would need tau_P = {an['tau_p_for_d_eff_s']:.2f} s, or a run speed of {an['v0_for_d_eff_cm_s']:.2f} cm/s "
-        f"with tau_P = {p.tau_p_target:g} s. The stretched tau_run = 8.95 s of the other studies gives "
+        f"with tau_P = {p.tau_p_target:g} s. The stretched tau_run = 8.95 s (the earlier model of the other studies) gives "
         f"D = {an['d_tau_run_8_95_cm2_s']:.1f} cm²/s. If tau_P were the correlation time (half the crossover), "
         f"gamma = {an['gamma_if_tau_p_is_correlation_time']:.1f}/s. gamma against D_r: {an['gamma_vs_d_r']}. "
         f"{p.seeds} ensembles of {p.robots} free robots, {p.duration:g} s; D from MSD lags {p.diffusive_lags} s. "

@@ -17,12 +17,20 @@ directory; its ``measure`` reads the ``.jsonl`` back (:func:`read_records`), so 
 committed results of the earlier ``benchmarks/morphobots.py`` (same names and formats;
 paper-sized runs as ``morphobots_<name>_full.jsonl``) are measured again.
 
+Run-and-tumble (``robots.toml``): the paper's tau_run = 2 s and tau_tumble = 4 s, pivots
+at 45 deg/s reversing at the rate gamma that the calibration study fits to the paper's
+tau_P = 18 s (:func:`motion`, :func:`motion_label`). A robot with its motors off (stopped
+in the light, or one of a wall of turned-off robots) is the same disc with the same
+contacts, its mobility times ``stopped_mobility`` (1 by default: the paper does not say
+what a Kilobot with its vibration motors off does when pushed).
+
 The phototaxis runner (experiments c, d, f): ``len(designs) x seeds`` swarms in one
 vmapped, compiled chunk function; a robot's drive follows the perceptron of Fig. 7B
 on its light reading (the calibrated policy of Fig. 6 is the perceptron (-1, P_th)).
-A robot stopped in the light can be made harder to push than a moving one
-(``stopped_mobility``, x its mobility): the paper does not say what a Kilobot with its
-vibration motors off does when pushed; 1 (as mobile as a moving robot) is the default.
+Every number of :class:`~evojax_swarm.physics.active2d.Params` is a per-swarm leaf of
+the batch, so a sweep over unstated parameters (stiffness, stopped mobility, gamma,
+kappa) is more swarms in the same compiled call (:func:`phototaxis_batch` with
+per-entry overrides).
 """
 
 from __future__ import annotations
@@ -57,7 +65,7 @@ from evojax_swarm.tasks.morphobots import (
     placement_sites,
     random_placement,
     scaled_arena,
-    tau_run_for_persistence,
+    persistence_time,
 )
 
 Array = jax.Array
@@ -71,13 +79,15 @@ __all__ = [
     "read_experiment",
     "experiment_params",
     "device_label",
+    "machine_label",
     "markdown_table",
     "write_results",
     "read_records",
     "figure",
     "stack_trees",
-    "tau_run_for",
-    "persistence_label",
+    "MOTION_KEYS",
+    "motion",
+    "motion_label",
     "PhototaxisRun",
     "phototaxis_batch",
     "run_phototaxis",
@@ -181,6 +191,15 @@ def read_experiment(ctx: StudyContext, name: str, params_cls: type) -> tuple[Any
 
 
 # -- result files ------------------------------------------------------------------------
+
+
+def machine_label() -> str:
+    """Host, processor and the cores this process may use, with the JAX device."""
+    import os
+    import platform
+
+    return (f"{platform.node()} {platform.processor() or platform.machine()}, "
+            f"{len(os.sched_getaffinity(0))} core(s), {device_label()}")  # fmt: skip
 
 
 def plain(x):
@@ -293,16 +312,23 @@ def block_ratios(numerator: np.ndarray, denominator: np.ndarray, n_blocks: int) 
 
 # -- run-and-tumble ---------------------------------------------------------------------------
 
-
-def tau_run_for(persistence_s: float, rot_diffusion: float = 0.01) -> float:
-    """Mean run time for a run-and-tumble persistence time; ``<= 0``: the paper's 2 s."""
-    if persistence_s <= 0:
-        return C.TAU_RUN
-    return tau_run_for_persistence(persistence_s, rot_diffusion=rot_diffusion)
+#: the run-and-tumble and motors-off numbers every study's parameters carry (robots.toml)
+MOTION_KEYS = ("tau_run", "tau_tumble", "pivot_reversal_rate", "stopped_mobility")
 
 
-def persistence_label(persistence_s: float) -> str:
-    return "tau_run 2 s (tau_P 4.3 s)" if persistence_s <= 0 else f"tau_P {persistence_s:g} s"
+def motion(p) -> dict:
+    """The :data:`MOTION_KEYS` of a study's parameters, as :func:`phototaxis_system` keywords."""
+    return {k: getattr(p, k) for k in MOTION_KEYS}
+
+
+def persistence_of(p) -> float:
+    """The model's tau_P (s) for a study's run-and-tumble numbers."""
+    return persistence_time(p.tau_run, p.tau_tumble, rot_diffusion=p.rot_diffusion, reversal_rate=p.pivot_reversal_rate)
+
+
+def motion_label(p) -> str:
+    return (f"tau_run {p.tau_run:g} s, tau_tumble {p.tau_tumble:g} s, pivot reversal {p.pivot_reversal_rate:g}/s "
+            f"(tau_P {persistence_of(p):.1f} s); stopped mobility x{p.stopped_mobility:g}")  # fmt: skip
 
 
 # -- the phototaxis runner (experiments c, d, f) ----------------------------------------
@@ -317,7 +343,6 @@ class PhototaxisRun:
     params: a.Params
     weights: Array
     keys: Array
-    stopped_mobility: Array
     designs: tuple = struct.field(static=True)
 
 
@@ -328,7 +353,6 @@ def phototaxis_batch(
     n_seeds: int,
     *,
     weights=CALIBRATED_WEIGHTS,
-    stopped_mobility: float = 1.0,
     kappa_factor: float = 1.0,
     scale_with_agents: bool = True,
     arena_diameter: float = C.ARENA_DIAMETER,
@@ -337,18 +361,20 @@ def phototaxis_batch(
 ) -> PhototaxisRun:
     """``len(designs) * n_seeds`` swarms (design-major): random placements, one per
     seed, shared by every design (paired comparison). A design is a name, or
-    ``(name, {system overrides})``; its kappa is Table 1's times ``kappa_factor``.
+    ``(name, {system overrides})`` (any keyword of :func:`phototaxis_system`, plus
+    ``kappa_factor``); its kappa is Table 1's times ``kappa_factor``.
     ``weights``: one (w, b) for all, or f32[len(designs), 2]."""
     if scale_with_agents:
         arena_diameter, spot_diameter = scaled_arena(
             n_agents, arena_diameter=arena_diameter, spot_diameter=spot_diameter
         )
     entries = [(d, {}) if isinstance(d, str) else d for d in designs]
-    systems = [
-        phototaxis_system(n_agents, kappa_factor * kappa_of(d), arena_diameter=arena_diameter,
-                          spot_diameter=spot_diameter, **{**system, **extra})
-        for d, extra in entries
-    ]  # fmt: skip
+    systems = []
+    for d, extra in entries:
+        extra = dict(extra)
+        factor = extra.pop("kappa_factor", kappa_factor)
+        systems.append(phototaxis_system(n_agents, factor * kappa_of(d), arena_diameter=arena_diameter,
+                                         spot_diameter=spot_diameter, **{**system, **extra}))  # fmt: skip
     spec = systems[0][0]
     sites = placement_sites(n_agents, arena_diameter)
     k_place, k_world, k_run = jax.random.split(jax.random.key(seed), 3)
@@ -364,24 +390,14 @@ def phototaxis_batch(
     w = np.broadcast_to(np.asarray(weights, np.float32).reshape(-1, 2), (n_designs, 2))
     w = jnp.asarray(np.repeat(w, n_seeds, axis=0))
     keys = jax.random.split(k_run, n_designs * n_seeds)
-    stopped = jnp.full(len(entries) * n_seeds, stopped_mobility, jnp.float32)
-    return PhototaxisRun(worlds=worlds, params=params, weights=w, keys=keys, stopped_mobility=stopped,
-                         designs=tuple(d for d, _ in entries))  # fmt: skip
+    return PhototaxisRun(worlds=worlds, params=params, weights=w, keys=keys, designs=tuple(d for d, _ in entries))
 
 
-def stopped_params(params: a.Params, drive: Array, stopped_mobility: Array) -> a.Params:
-    """Params whose robots with ``drive == 0`` have ``stopped_mobility`` times their
-    mobility: a Kilobot whose vibration motors are off has no stick-slip drive and is
-    held by static friction (1.0: the same as a moving robot)."""
-    mobility = params.bodies.mobility * jnp.where(drive > 0, 1.0, stopped_mobility)
-    return struct.replace(params, bodies=struct.replace(params.bodies, mobility=mobility))
-
-
-def _phototaxis_one(key, world, params, weights, stopped_mobility, n_records: int, record_every: int):
+def _phototaxis_one(key, world, params, weights, n_records: int, record_every: int):
     def inner(w, k):
         light = a.light_intensity(params.light, w.position)
-        drive = perceptron_go(weights, light).astype(jnp.float32)
-        return a.step(k, struct.replace(w, drive=drive), stopped_params(params, drive, stopped_mobility)), None
+        drive = perceptron_go(weights, light).astype(jnp.float32)  # 0: motors off (Params.stopped_mobility)
+        return a.step(k, struct.replace(w, drive=drive), params), None
 
     def outer(w, k):
         w, _ = jax.lax.scan(inner, w, jax.random.split(k, record_every))
@@ -391,9 +407,9 @@ def _phototaxis_one(key, world, params, weights, stopped_mobility, n_records: in
 
 
 @functools.partial(jax.jit, static_argnames=("n_records", "record_every"))
-def _advance(keys, worlds, params, weights, stopped_mobility, n_records: int, record_every: int):
+def _advance(keys, worlds, params, weights, n_records: int, record_every: int):
     one = functools.partial(_phototaxis_one, n_records=n_records, record_every=record_every)
-    return jax.vmap(one)(keys, worlds, params, weights, stopped_mobility)
+    return jax.vmap(one)(keys, worlds, params, weights)
 
 
 def run_phototaxis(
@@ -423,7 +439,7 @@ def run_phototaxis(
     for c in range(n_chunks):
         keys = jax.vmap(lambda k: jax.random.fold_in(k, c))(run.keys)
         tc = time.perf_counter()
-        worlds, f = _advance(keys, worlds, run.params, run.weights, run.stopped_mobility, n_records, record_every)
+        worlds, f = _advance(keys, worlds, run.params, run.weights, n_records, record_every)
         f = np.asarray(jax.block_until_ready(f))
         if compile_s is None:
             compile_s = time.perf_counter() - tc  # first call: compile + one chunk
@@ -478,6 +494,22 @@ def inner_share(position: np.ndarray, spot_radius: float) -> float:
     return float(np.sum(r <= spot_radius / 2) / max(np.sum(lit), 1))
 
 
+def half_spot_fractions(position: np.ndarray, spot_radius: float, radius: float = C.MORPHOBOT_RADIUS) -> dict:
+    """The hollow of Fig. 6E as lit fractions: the spot cut into an inner disc and an outer
+    ring of equal area (at ``spot_radius / sqrt 2``); per half, the share of the lit robots
+    whose centre is in it (``inner_share`` + ``outer_share`` = 1; 0.5 each if the spot is
+    filled evenly, inner 0 for a ring at the perimeter) and the area fraction the robots'
+    discs (centres in it) would cover (``inner_cover``, ``outer_cover``)."""
+    r = np.linalg.norm(position, axis=-1)
+    cut = spot_radius / math.sqrt(2)
+    inner, outer = np.sum(r <= cut), np.sum((r > cut) & (r <= spot_radius))
+    lit = max(inner + outer, 1)
+    half_area = 0.5 * math.pi * spot_radius**2
+    disc = math.pi * radius**2
+    return {"inner_share": float(inner / lit), "outer_share": float(outer / lit),
+            "inner_cover": float(inner * disc / half_area), "outer_cover": float(outer * disc / half_area)}  # fmt: skip
+
+
 # -- the social-learning runner (experiments e, f) ------------------------------------------
 
 
@@ -487,7 +519,7 @@ def learning_batch(seed: int, n: int, designs: Sequence[str], n_seeds: int, p) -
     ``p``: the social experiment's parameters (``SocialParams``)."""
     arena, spot = scaled_arena(n, arena_diameter=p.arena_diameter, spot_diameter=p.spot_diameter)
     system = {"dt": p.dt, "k_rep": p.k_rep, "capacity": p.capacity, "v0": p.v0, "rot_diffusion": p.rot_diffusion,
-              "tau_run": tau_run_for(p.persistence_s, p.rot_diffusion)}  # fmt: skip
+              **motion(p)}  # fmt: skip
     systems = [phototaxis_system(n, d, arena_diameter=arena, spot_diameter=spot, **system) for d in designs]
     spec = systems[0][0]
     lspec = sl.make_learning_spec(

@@ -64,7 +64,10 @@ class EvolvedParams:
     capacity: int
     v0: float
     rot_diffusion: float
-    persistence_s: float
+    tau_run: float
+    tau_tumble: float
+    pivot_reversal_rate: float
+    stopped_mobility: float
     window: int
     sense_dt: float
     communication_range: float
@@ -90,8 +93,7 @@ def _trained(run_dir) -> dict:
     task = done["config"]["task"]
     return {"genomes": genomes, "theta": genomes[int(np.argmax(best))], "train_fitness": float(np.max(best)),
             "generations": done["summary"]["generations"], "episodes": done["summary"]["episodes"],
-            "episode_s": task["n_steps"] * task["control_dt"], "design": task["design"],
-            "tau_run": task["tau_run"]}  # fmt: skip
+            "episode_s": task["n_steps"] * task["control_dt"], "design": task["design"]}  # fmt: skip
 
 
 def _split_overrides(ctx: StudyContext) -> tuple[StudyContext, StudyContext]:
@@ -110,7 +112,10 @@ def run(ctx: StudyContext) -> dict:
     if ctx.resume and mc.results_path(ctx.out_dir, STEM) is not None:
         ctx.progress(f"{STEM}: results present, kept")
         return {}
-    train_ctx = dataclasses.replace(train_ctx, draw=ctx.draw and p.training_pictures)
+    # the training episodes use the calibrated robots of robots.toml too (the user's --set still wins)
+    motion = tuple(f"task.{k}={v!r}" for k, v in mc.motion(p).items())
+    train_ctx = dataclasses.replace(train_ctx, draw=ctx.draw and p.training_pictures,
+                                    overrides=motion + tuple(train_ctx.overrides))  # fmt: skip
     runs = {}
     for label, (scenario, sub) in TRAINING.items():
         runs[label] = _trained(run_scenario(train_ctx, scenario, sub=sub))
@@ -122,7 +127,7 @@ def run(ctx: StudyContext) -> dict:
     labels = list(controllers)
     n, seeds = p.n_agents, p.seeds
     system = {"dt": p.dt, "k_rep": p.k_rep, "capacity": p.capacity, "v0": p.v0, "rot_diffusion": p.rot_diffusion,
-              "tau_run": runs["GA"]["tau_run"]}  # fmt: skip
+              **mc.motion(p)}  # fmt: skip
     batch = mc.phototaxis_batch(
         seed, n, [design] * len(labels), seeds, weights=np.stack([controllers[k] for k in labels]),
         arena_diameter=p.arena_diameter, spot_diameter=p.spot_diameter, **system,

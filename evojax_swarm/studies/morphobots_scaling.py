@@ -38,8 +38,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import os
-import platform
 import time
 from pathlib import Path
 
@@ -61,8 +59,10 @@ DESIGNS = mc.DESIGNS
 STEM = "morphobots_scaling"
 SENSITIVITY_STEM = "morphobots_scaling_sensitivity"
 #: what must agree for a size measured in another run to be kept (``keep = true``)
-PHYSICS_KEYS = ("dt", "k_rep", "v0", "rot_diffusion", "stopped_mobility", "persistence_s", "threshold",
-                "arena_diameter", "spot_diameter")  # fmt: skip
+PHYSICS_KEYS = ("dt", "k_rep", "v0", "rot_diffusion", *mc.MOTION_KEYS, "threshold", "arena_diameter",
+                "spot_diameter")  # fmt: skip
+#: the keys a sweep entry may set (per-swarm leaves of the integrator params, or kappa's factor)
+SWEEP_KEYS = ("k_rep", "stopped_mobility", "pivot_reversal_rate", "kappa_factor", "rot_diffusion")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,8 +86,10 @@ class ScalingParams:
     capacity: int
     v0: float
     rot_diffusion: float
+    tau_run: float
+    tau_tumble: float
+    pivot_reversal_rate: float
     stopped_mobility: float
-    persistence_s: float
     kappa_factor: float = 1.0
     keep: bool = False
     #: the sensitivity profile's settings: each a table with a ``label`` and experiment keys
@@ -125,6 +127,11 @@ def _kept_records(path: Path, p: ScalingParams, run_sizes_: list[int], keep: boo
     return kept
 
 
+def _diffusion(p) -> float:
+    return run_and_tumble_diffusion(v0=p.v0, tau_run=p.tau_run, tau_tumble=p.tau_tumble, rot_diffusion=p.rot_diffusion,
+                                    reversal_rate=p.pivot_reversal_rate)  # fmt: skip
+
+
 def _diffusion_half_time(n, p: ScalingParams, d_coef) -> float:
     arena, spot = scaled_arena(n, arena_diameter=p.arena_diameter, spot_diameter=p.spot_diameter)
     t = np.linspace(0, 4 * p.base_duration * n / 64, 4001)
@@ -156,15 +163,14 @@ def run_sizes(p: ScalingParams, seed: int, out_dir: Path, *, resume: bool = Fals
             progress(f"scaling: N = {sorted(done & set(sizes))} already done, kept")
         sizes = [n for n in sizes if n not in done]
     system = {"dt": p.dt, "k_rep": p.k_rep, "capacity": p.capacity, "v0": p.v0, "rot_diffusion": p.rot_diffusion,
-              "tau_run": mc.tau_run_for(p.persistence_s, p.rot_diffusion)}  # fmt: skip
-    d_coef = run_and_tumble_diffusion(v0=p.v0, tau_run=system["tau_run"], rot_diffusion=p.rot_diffusion)
+              **mc.motion(p)}  # fmt: skip
+    d_coef = _diffusion(p)
     records = _kept_records(path, p, sizes, p.keep or resume, progress)
     curves = {r["n_agents"]: _curve_of(records, r["n_agents"]) for r in records}
     for n in sizes:
         n_seeds = p.seeds if n <= p.many_seeds_up_to else p.seeds_large
         batch = mc.phototaxis_batch(
-            seed + n, n, DESIGNS, n_seeds, weights=(-1.0, p.threshold), stopped_mobility=p.stopped_mobility,
-            kappa_factor=p.kappa_factor, arena_diameter=p.arena_diameter, spot_diameter=p.spot_diameter, **system,
+            seed + n, n, DESIGNS, n_seeds, weights=(-1.0, p.threshold), kappa_factor=p.kappa_factor, arena_diameter=p.arena_diameter, spot_diameter=p.spot_diameter, **system,
         )  # fmt: skip
         horizon = p.base_duration * n / 64
         arena, spot = scaled_arena(n, arena_diameter=p.arena_diameter, spot_diameter=p.spot_diameter)
@@ -186,7 +192,8 @@ def run_sizes(p: ScalingParams, seed: int, out_dir: Path, *, resume: bool = Fals
                 "t_half_mean_s": float(np.mean(reached)) if len(reached) == n_seeds else math.nan,
                 "censored": n_seeds - len(reached), "simulated_s": float(times[-1]),
                 "t_half_diffusion_limited_s": t_diff, "F_final": float(lit[k, :, -1].mean()),
-                "info": info, "device": mc.device_label(), "physics": p.physics(),
+                "info": info, "device": mc.device_label(), "machine": mc.machine_label(),
+                "command": command_line(), "physics": p.physics(),
                 "kappa_per_m": p.kappa_factor * kappa_of(d),
                 "curve_t_s": times, "curve_F_mean": lit[k].mean(axis=0),
             })  # fmt: skip
@@ -240,8 +247,8 @@ def _report(out_dir, p: ScalingParams, sizes, records, curves, system, d_coef, d
     notes = (
         "Arena and spot diameters grow as sqrt(N/64) from 150 cm and 36 cm (density 6.6 % and lit fraction 5.8 % "
         "fixed). Censored: the swarm had not reached F = 1/2 by the end of the time simulated. Run-and-tumble: "
-        f"{mc.persistence_label(p.persistence_s)} (tau_run = {system['tau_run']:.2f} s, "
-        f"D = {d_coef * 1e4:.0f} cm²/s). The claims and their verdicts: fidelity.md."
+        f"{mc.motion_label(p)} (D = {d_coef * 1e4:.1f} cm²/s). T½ ± SD over the placements; the figure's bands: "
+        "95 % t-intervals of the mean. The claims and their verdicts: fidelity.md."
     )
     fig = _figure(sizes, records, curves, by) if draw else None
     return mc.write_results(out_dir, STEM, sorted(records, key=lambda r: r["n_agents"]), table, fig, notes)
@@ -267,6 +274,10 @@ def _figure(sizes, records, curves, by):
         rs = [r for r in records if r["design"] == d]
         axes[1].plot([r["n_agents"] for r in rs], [r["t_half_mean_s"] for r in rs], "o-", color=mc.COLOURS[d],
                      label=f"{d}s")  # fmt: skip
+        band = [(r["n_agents"], *_t_interval(r["t_half_s"])) for r in rs if not r["censored"] and r["seeds"] > 1]
+        if band:
+            ns_, lo, hi = zip(*band)
+            axes[1].fill_between(ns_, lo, hi, color=mc.COLOURS[d], alpha=0.2, lw=0, label=f"{d}s, 95 % CI")
         cens = [(r["n_agents"], r["simulated_s"]) for r in rs if r["censored"]]
         if cens:
             axes[1].plot(*zip(*cens), "^", color=mc.COLOURS[d], mfc="none", label=f"{d}s: > time simulated")
@@ -282,6 +293,15 @@ def _figure(sizes, records, curves, by):
     axes[1].grid(alpha=0.3, which="both")
     fig.tight_layout()
     return fig
+
+
+def _t_interval(values) -> tuple[float, float]:
+    """95 % t-interval of the mean of ``values``."""
+    from scipy import stats
+
+    v = np.asarray(values, float)
+    half = stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / math.sqrt(len(v))
+    return float(v.mean() - half), float(v.mean() + half)
 
 
 def _trend(records, design) -> str:
@@ -302,71 +322,62 @@ def _trend(records, design) -> str:
 
 
 def sensitivity(ctx: StudyContext, p: ScalingParams, seed: int) -> dict:
-    """One row per entry of ``p.sweep`` in ``morphobots_scaling_sensitivity.jsonl``: T_1/2
-    of both designs at one size with the entry's keys set (kappa through ``kappa_factor``).
-    With ``ctx.resume`` the labels already in the file are kept."""
-    fields = {f.name for f in dataclasses.fields(ScalingParams)} - {"sweep"}
-    labels = [s.get("label") for s in p.sweep]
-    if any(not isinstance(label, str) for label in labels) or len(set(labels)) != len(labels):
-        raise ConfigError(f"experiment.sweep: every entry needs a unique string 'label', got {labels}")
-    for setting in p.sweep:
-        unknown = set(setting) - fields - {"label"}
+    """T_1/2 of both designs at one size for the base parameters and every entry of
+    ``p.sweep`` (keys of :data:`SWEEP_KEYS`), every swarm of every setting in one compiled
+    call (the placements shared by all): one row per setting in
+    ``morphobots_scaling_sensitivity.jsonl``."""
+    if len(p.sizes) != 1:
+        raise ConfigError(f"experiment.sweep: one size, got sizes = {list(p.sizes)}")
+    settings = {"base": {}}
+    for entry in p.sweep:
+        label = entry.get("label")
+        keys = {k: v for k, v in entry.items() if k != "label"}
+        if not isinstance(label, str) or label in settings:
+            raise ConfigError(f"experiment.sweep: every entry needs a unique string 'label' other than 'base', got {label!r}")
+        unknown = set(keys) - set(SWEEP_KEYS)
         if unknown:
-            raise ConfigError(f"experiment.sweep[{setting['label']!r}]: unknown keys {sorted(unknown)}")
-    path = Path(ctx.out_dir) / f"{SENSITIVITY_STEM}.jsonl"
-    done = set()
-    if ctx.resume and path.exists():
-        done = {json.loads(line)["label"] for line in path.read_text().splitlines() if line.strip()}
-    elif path.exists():
-        path.unlink()
+            raise ConfigError(f"experiment.sweep[{label!r}]: unknown keys {sorted(unknown)} (known: {', '.join(SWEEP_KEYS)})")
+        settings[label] = keys
+    n, n_seeds = p.sizes[0], p.seeds
+    labels = list(settings)
+    system = {"dt": p.dt, "k_rep": p.k_rep, "capacity": p.capacity, "v0": p.v0, "rot_diffusion": p.rot_diffusion,
+              **mc.motion(p)}  # fmt: skip
+    entries = [(d, settings[lab]) for lab in labels for d in DESIGNS]
+    batch = mc.phototaxis_batch(seed + n, n, entries, n_seeds, weights=(-1.0, p.threshold), kappa_factor=p.kappa_factor,
+                                arena_diameter=p.arena_diameter, spot_diameter=p.spot_diameter, **system)  # fmt: skip
+    ctx.progress(f"sensitivity: N = {n}, {len(labels)} settings x {len(DESIGNS)} designs x {n_seeds} placements, "
+                 "one compiled call")  # fmt: skip
+    stop = lambda f: bool(np.all(np.max(f, axis=1) >= 0.5))  # noqa: E731
+    t0 = time.perf_counter()
+    _, times, lit, info = mc.run_phototaxis(batch, p.base_duration * n / 64, p.record_dt * n / 64,
+                                            chunk=p.chunk * n / 64, stop=stop, max_wall_s=p.max_wall_s_per_size,
+                                            progress=ctx.progress)  # fmt: skip
+    wall = time.perf_counter() - t0
+    lit = lit.reshape(len(labels), len(DESIGNS), n_seeds, -1)
+    t_diff = _diffusion_half_time(n, p, _diffusion(p))
     ctx.out_dir.mkdir(parents=True, exist_ok=True)
-    for setting in p.sweep:
-        label = setting["label"]
-        if label in done:
-            ctx.progress(f"sensitivity {label}: done, kept")
-            continue
-        keys = {k: v for k, v in setting.items() if k != "label"}
-        one = mc.experiment_params({**_table_of(p), **keys, "sweep": [], "keep": False}, ScalingParams,
-                                   f"experiment.sweep[{label!r}]")  # fmt: skip
-        if len(one.sizes) != 1:
-            raise ConfigError(f"experiment.sweep[{label!r}]: one size per setting, got sizes = {list(one.sizes)}")
-        ctx.progress(f"sensitivity {label}: {keys or 'the profile as it is'}")
-        t0 = time.perf_counter()
-        sub = Path(ctx.out_dir) / "runs" / label
-        recs = {r["design"]: r for r in run_sizes(one, seed, sub, draw=False, progress=ctx.progress)}
-        wall = time.perf_counter() - t0
-        f, a = recs["fronter"], recs["aligner"]
-        row = {
-            "label": label, "n_agents": f["n_agents"], "kappa_factor": one.kappa_factor,
-            "kappa_aligner_per_m": one.kappa_factor * kappa_of("aligner"),
-            "kappa_fronter_per_m": one.kappa_factor * kappa_of("fronter"),
-            "overrides": [f"{k}={json.dumps(v)}" for k, v in keys.items()], "physics": f["physics"],
-            "t_half_fronter_s": f["t_half_s"], "t_half_aligner_s": a["t_half_s"],
-            "t_half_fronter_mean_s": f["t_half_mean_s"], "t_half_aligner_mean_s": a["t_half_mean_s"],
-            "censored_fronter": f["censored"], "censored_aligner": a["censored"],
-            "ratio_aligner_over_fronter": (a["t_half_mean_s"] / f["t_half_mean_s"])
-            if not (f["censored"] or a["censored"]) else None,
-            "F_final_fronter": f["F_final"], "F_final_aligner": a["F_final"], "simulated_s": f["simulated_s"],
-            "t_half_diffusion_limited_s": f["t_half_diffusion_limited_s"],
-            "command": command_line(),
-            "machine": f"{platform.node()} {platform.processor() or platform.machine()}, "
-                       f"{len(os.sched_getaffinity(0))} core(s), {f['device']}",
-            "wall_s": wall,
-        }  # fmt: skip
-        with open(path, "a") as fh:
+    path = Path(ctx.out_dir) / f"{SENSITIVITY_STEM}.jsonl"
+    with open(path, "w") as fh:
+        for j, label in enumerate(labels):
+            halves = {d: [mc.half_time(times, lit[j, k, s]) for s in range(n_seeds)] for k, d in enumerate(DESIGNS)}
+            mean = {d: float(np.mean(h)) if np.all(np.isfinite(h)) else math.nan for d, h in halves.items()}
+            ratio = mc.paired_ratio(halves["aligner"], halves["fronter"])
+            row = {
+                "label": label, "n_agents": n, "overrides": settings[label],
+                "kappa_factor": settings[label].get("kappa_factor", p.kappa_factor),
+                "physics": {**p.physics(), **settings[label]}, "seeds": n_seeds,
+                "t_half_fronter_s": halves["fronter"], "t_half_aligner_s": halves["aligner"],
+                "t_half_fronter_mean_s": mean["fronter"], "t_half_aligner_mean_s": mean["aligner"],
+                "censored_fronter": int(np.sum(np.isnan(halves["fronter"]))),
+                "censored_aligner": int(np.sum(np.isnan(halves["aligner"]))),
+                "ratio_aligner_over_fronter_per_placement": ratio,
+                "F_final_fronter": float(lit[j, 0, :, -1].mean()), "F_final_aligner": float(lit[j, 1, :, -1].mean()),
+                "simulated_s": float(times[-1]), "t_half_diffusion_limited_s": t_diff,
+                "command": command_line(), "machine": mc.machine_label(), "wall_s": wall, "info": info,
+            }  # fmt: skip
             fh.write(json.dumps(mc.plain(row)) + "\n")
     _sensitivity_table(path)
     return {}
-
-
-def _table_of(p: ScalingParams) -> dict:
-    return {f.name: list(v) if isinstance(v := getattr(p, f.name), tuple) else v for f in dataclasses.fields(p)}
-
-
-def _mean_sd(t_half: np.ndarray) -> str:
-    done = t_half[np.isfinite(t_half)]
-    text = f"{done.mean():.0f} ± {done.std():.0f}" if len(done) else "–"
-    return text + (f" ({len(t_half) - len(done)} censored)" if len(done) < len(t_half) else "")
 
 
 def _sensitivity_table(path: Path) -> None:
@@ -374,25 +385,27 @@ def _sensitivity_table(path: Path) -> None:
     for line in path.read_text().splitlines():
         r = mc.nan_for_null(json.loads(line))
         fr, al = np.asarray(r["t_half_fronter_s"], float), np.asarray(r["t_half_aligner_s"], float)
-        ratio = r["ratio_aligner_over_fronter"]
-        # SE of the ratio of means from each design's seed-to-seed SD (placements are shared: conservative)
-        se = ratio * math.sqrt(np.var(fr, ddof=1) / len(fr) / np.mean(fr) ** 2
-                               + np.var(al, ddof=1) / len(al) / np.mean(al) ** 2) \
-            if len(fr) > 1 and np.isfinite(ratio) else math.nan  # fmt: skip
-        ph = r["physics"]
-        rows.append([r["label"], r["n_agents"], len(fr), f"x{r['kappa_factor']:g} ({r['kappa_aligner_per_m']:.3g})",
-                     f"{ph['stopped_mobility']:g}", f"{ph['k_rep']:g}", f"{ph['dt']:g}", f"{ph['persistence_s']:g}",
-                     _mean_sd(fr), _mean_sd(al),
-                     f"{ratio:.2f} ± {se:.2f}", f"{r['censored_fronter']}/{r['censored_aligner']}"])  # fmt: skip
+        ratio = np.asarray(r["ratio_aligner_over_fronter_per_placement"], float)
+        ok = ratio[np.isfinite(ratio)]
+        se = ok.std(ddof=1) / math.sqrt(len(ok)) if len(ok) > 1 else math.nan
+        rows.append([r["label"], ", ".join(f"{k}={v:g}" for k, v in r["overrides"].items()) or "—", r["n_agents"],
+                     len(fr), _mean_sd(fr), _mean_sd(al), f"{ok.mean():.2f} ± {se:.2f}" if len(ok) else "–",
+                     f"{r['censored_fronter']}/{r['censored_aligner']}"])  # fmt: skip
     table = mc.markdown_table(
-        ["setting", "N", "seeds", "kappa (x Table 1; aligner 1/m)", "stopped mobility", "k_rep (N/m)", "dt (s)",
-         "tau_P (s)", "T½ fronters (s)", "T½ aligners (s)", "aligners / fronters (± SE)", "censored f/a"],
+        ["setting", "overrides", "N", "placements", "T½ fronters (s)", "T½ aligners (s)",
+         "aligners / fronters per placement (± SE)", "censored f/a"],
         rows,
     )  # fmt: skip
     path.with_suffix(".md").write_text(
         table + "\n\nSensitivity of experiment d's aligner / fronter T½ at one size (the scaling study's "
-        "`sensitivity` profile). SE: from the seed-to-seed SD of each design.\n"
+        "`sensitivity` profile; all settings in one compiled call, the placements shared).\n"
     )
+
+
+def _mean_sd(t_half: np.ndarray) -> str:
+    done = t_half[np.isfinite(t_half)]
+    text = f"{done.mean():.0f} ± {done.std():.0f}" if len(done) else "–"
+    return text + (f" ({len(t_half) - len(done)} censored)" if len(done) < len(t_half) else "")
 
 
 # -- claims ----------------------------------------------------------------------------------
@@ -446,17 +459,16 @@ STUDY = register_study(Study(
     paper=mc.PAPER,
     claims=CLAIMS,
     scenarios=("morphobots/scaling",),
-    replications="placements shared by both designs: 2 per size (quick, default), 4 up to N = 1024 and 2 above "
-                 "(paper)",
+    replications="placements shared by both designs: 2 per size (quick), 5 per size (default, paper)",
     post_evaluation="none (no evolution: the calibrated policy simulated)",
     outputs=("morphobots_scaling.jsonl", "morphobots_scaling.md", "morphobots_scaling.png",
              "morphobots_scaling_sensitivity.{jsonl,md} (profile sensitivity)"),
     profiles={
         "quick": Profile("N = 16 and 32 in scaled arenas, 2 placements, at most 15 s of wall time per size"),
-        "default": Profile("N = 64, 128, 256, 2 placements (a CPU in a few minutes)"),
-        "paper": Profile("N = 64 ... 8192 (a GPU; the committed CPU run took hours)"),
-        "sensitivity": Profile("the aligner / fronter T½ at N = 256 (and 64, 512) over 18 settings of kappa, "
-                               "stopped mobility, k_rep and tau_P (a CPU in about an hour)"),
+        "default": Profile("N = 64, 128, 256, 5 placements per N (a 2-core CPU in minutes)"),
+        "paper": Profile("N = 64 ... 8192, 5 placements per N (a GPU)"),
+        "sensitivity": Profile("the aligner / fronter T½ at N = 128 over settings of stopped mobility, k_rep, "
+                               "gamma and kappa, one compiled call"),
     },
     run=run,
     measure=measure,

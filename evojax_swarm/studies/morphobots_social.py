@@ -22,7 +22,9 @@ in Fig. 6F's "tau ~ 30 tau_p ~ 10 min": tau = 300-400 is t = 90-120 min, "tau > 
 is t > 120 min; the claims are measured at N = 64 over those windows
 (:data:`LEARNED_WINDOW_S`, :data:`LATE_FROM_S`). Algorithm S1 (Supplementary Materials)
 is not available; the reward window M, the sampling period, the reading of adoption
-(``inherit_reward``) and the integrator's settings (``arena.toml``) are ours.
+(``inherit_reward``) and the integrator's settings (``arena.toml``) are ours. Robots: the
+calibrated run-and-tumble of ``robots.toml`` (tau_P = 18 s with tau_run 2 s, tau_tumble
+4 s); a robot whose policy stops it is the same disc with its motors off.
 """
 
 from __future__ import annotations
@@ -70,7 +72,10 @@ class SocialParams:
     capacity: int
     v0: float
     rot_diffusion: float
-    persistence_s: float
+    tau_run: float
+    tau_tumble: float
+    pivot_reversal_rate: float
+    stopped_mobility: float
     table_minutes: tuple[float, ...] = ()
 
     def __post_init__(self):
@@ -124,7 +129,7 @@ def _table(p: SocialParams, records) -> tuple[str, str]:
         f"Reward: eq. 6 over a window of M = {p.window} samples every {p.sense_dt} s; messages within "
         f"{p.communication_range * 100:.0f} cm (centre to centre) right after each sample; "
         f"inherit_reward = {p.inherit_reward}. Arena scaled with N as in experiment d. Run-and-tumble: "
-        f"{mc.persistence_label(p.persistence_s)}. Means over {p.seeds} swarm(s) per design. The claims and their "
+        f"{mc.motion_label(p)}. Means over {p.seeds} swarm(s) per design. The claims and their "
         "verdicts: fidelity.md."
     )
     return table, notes
@@ -222,13 +227,13 @@ STUDY = register_study(Study(
     paper=mc.PAPER,
     claims=CLAIMS,
     scenarios=("morphobots/social",),
-    replications="learning swarms per design, paired by placement and initial policies: 2 (quick), 4 (default, "
-                 "paper; the paper averages four runs)",
+    replications="learning swarms per design, paired by placement and initial policies: 2 (quick), 5 (default), "
+                 "4 (paper; the paper averages four runs)",
     post_evaluation="none (online learning inside one long rollout; no Strategy)",
     outputs=("morphobots_social.jsonl", "morphobots_social.md", "morphobots_social.png"),
     profiles={
         "quick": Profile("32 robots, 4 min (smoke test: the claims' windows are not reached)"),
-        "default": Profile("64 robots, 4 swarms per design, 150 min (tau = 500 tau_P; a CPU in minutes)"),
+        "default": Profile("64 robots, 5 swarms per design, 150 min (tau = 500 tau_P; a CPU in minutes)"),
         "paper": Profile("N = 64, 128, 256, 512, 4 swarms per design, 150 min (a GPU)"),
     },
     run=run,

@@ -16,8 +16,9 @@ object's path length and net displacement, and the mean number of robots touchin
 
 Assumed (the paper gives none of them): the disc's size and mobility, the number of
 robots and the arena, the contact threshold, and the integrator's settings
-(``scenarios/morphobots/robots.toml``); run-and-tumble runs lengthened to the paper's
-measured persistence time tau_P ~ 18 s (``persistence_s``; 0 keeps the printed 2-s runs).
+(``scenarios/morphobots/robots.toml``). Robots: the calibrated run-and-tumble of
+``robots.toml`` (tau_run 2 s, tau_tumble 4 s, pivots reversing at the calibration's
+gamma: tau_P = 18 s).
 """
 
 from __future__ import annotations
@@ -31,8 +32,8 @@ import numpy as np
 from evojax_swarm.physics import active2d as a
 from evojax_swarm.physics.active2d import constants as C
 from evojax_swarm.studies import morphobots_common as mc
-from evojax_swarm.studies.base import Claim, Profile, Sample, Study, StudyContext, register_study
-from evojax_swarm.tasks.morphobots import fast_key, kappa_of, persistence_time
+from evojax_swarm.studies.base import Claim, Profile, Sample, Study, StudyContext, command_line, register_study
+from evojax_swarm.tasks.morphobots import fast_key, kappa_of
 
 __all__ = ["TransportParams", "run", "measure", "STUDY"]
 
@@ -55,10 +56,13 @@ class TransportParams:
     record_dt: float
     contact_gap: float
     run_and_tumble: bool
-    persistence_s: float
     k_rep: float
     v0: float
     rot_diffusion: float
+    tau_run: float
+    tau_tumble: float
+    pivot_reversal_rate: float
+    stopped_mobility: float
 
     def __post_init__(self):
         if self.n_robots < 1 or self.seeds < 1:
@@ -91,7 +95,6 @@ def run(ctx: StudyContext) -> dict:
     start = np.concatenate([robots, np.zeros((seeds, 1, 2), np.float32)], axis=1)
     record_every = int(round(p.record_dt / dt))
     n_steps = int(round(p.duration / dt / record_every)) * record_every
-    tau_run = mc.tau_run_for(p.persistence_s, p.rot_diffusion)
 
     def record(world):
         pos = world.position
@@ -116,7 +119,7 @@ def run(ctx: StudyContext) -> dict:
             rot_diffusion=jnp.concatenate([jnp.full(n, p.rot_diffusion), jnp.zeros(1)]),
             active=jnp.concatenate([jnp.ones(n, bool), jnp.zeros(1, bool)]),
         )  # fmt: skip
-        params = a.make_params(bodies, walls=walls, dt=dt, k_rep=p.k_rep, k_wall=p.k_rep, tau_run=tau_run)
+        params = a.make_params(bodies, walls=walls, dt=dt, k_rep=p.k_rep, k_wall=p.k_rep, **mc.motion(p))
         ctx.progress(f"transport: {seeds} x ({n} {d}s + a {2 * obj_r * 100:.0f}-cm disc), {p.duration} s")
         keys = jax.random.split(jax.random.key(seed), seeds)
         overflow, (obj, touching) = run_fn(keys, jnp.asarray(start), params)
@@ -134,15 +137,15 @@ def run(ctx: StudyContext) -> dict:
             "object_speed_cm_per_min": float(100 * path.mean() / (p.duration / 60)),
             "robots_touching_mean": float(touching.mean()),
             "robots_touching": touching.mean(axis=1),  # per placement
-            "persistence_s": persistence_time(tau_run, rot_diffusion=p.rot_diffusion),
-            "device": mc.device_label(),
+            "persistence_s": mc.persistence_of(p), "motion": mc.motion_label(p),
+            "device": mc.device_label(), "machine": mc.machine_label(), "command": command_line(),
         })  # fmt: skip
-    table, notes = _table(p, records, tau_run)
+    table, notes = _table(p, records)
     fig = _figure(out, seeds, record_every * dt, arena_r) if ctx.draw else None
     return mc.write_results(ctx.out_dir, STEM, records, table, fig, notes)
 
 
-def _table(p: TransportParams, records, tau_run) -> tuple[str, str]:
+def _table(p: TransportParams, records) -> tuple[str, str]:
     by = {r["design"]: r for r in records}
     rows = [[d, f"{r['object_path_mean_cm']:.1f} ± {np.std(r['object_path_cm']) / np.sqrt(p.seeds):.1f}",
              f"{r['object_net_mean_cm']:.1f} ± {np.std(r['object_net_cm']) / np.sqrt(p.seeds):.1f}",
@@ -151,7 +154,7 @@ def _table(p: TransportParams, records, tau_run) -> tuple[str, str]:
         ["design", "object path (cm)", "object net displacement (cm)", "object speed (cm/min)", "robots touching it"],
         rows,
     )
-    motion = (f"run-and-tumble with tau_run = {tau_run:.2f} s (persistence {persistence_time(tau_run):.1f} s). "
+    motion = (f"run-and-tumble: {mc.motion_label(p)}. "
               if p.run_and_tumble else f"no tumbles: persistent runs with D_r = {p.rot_diffusion} rad²/s. ")  # fmt: skip
     notes = (
         f"{p.n_robots} robots, a disc of {2 * p.object_radius * 100:.1f} cm with mobility {p.object_mobility} x a "

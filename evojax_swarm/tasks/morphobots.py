@@ -31,12 +31,21 @@ k_rep = 12.5 N/m, the same stability margin ``mu k dt = 0.25`` as the integrator
 defaults; a push at v0 overlaps by 4 mm).
 
 Run-and-tumble persistence: the paper programs runs of mean 2 s and tumbles of
-4 s at 45 deg/s and measures a persistence time tau_P ~ 18 s; in this model those
-numbers give 4.3 s (:func:`persistence_time`; tumbles of Exp(4 s) at 45 deg/s turn
-by 180 deg on average). The exoskeleton needs ~1 / (|kappa| v0) = 3.2 s to turn a
-robot pushing on an obstacle, so with 2-s runs the two designs barely differ.
-``tau_run = 8.95 s`` (:func:`tau_run_for_persistence`) gives the paper's 18 s
-and is what the experiments use by default; both are reported.
+4 s at 45 deg/s and measures a persistence time tau_P ~ 18 s. A tumble here is a pivot
+at 45 deg/s whose direction reverses at rate ``pivot_reversal_rate`` (gamma; see
+:mod:`evojax_swarm.physics.active2d.dynamics`), the one run-and-tumble number the paper
+does not print; :func:`reversal_rate_for` gives the gamma (closed form) for which
+:func:`persistence_time` is the paper's 18 s with the printed tau_run, tau_tumble and
+pivot rate (5.65 /s at D_r = 0.01 rad^2/s), fitted by
+``studies/morphobots_calibration.py``. gamma = 0 (the task's default, one direction
+per tumble) gives 4.3 s.
+
+Traced physics: :class:`PhototaxisPhysics` holds the task's physical numbers as a
+pytree. :meth:`Phototaxis.reset` takes them from the task's fields, and
+:meth:`Phototaxis.evaluate_with` takes them as an argument, so that a sweep over them
+is one ``vmap`` in one compiled call; the world carries them
+(:class:`PhototaxisWorld`). Only the structure (N, the arena's and spot's geometry,
+the contact grid, dt) is static.
 
 Scaling with N (Fig. 6G-H): :func:`scaled_arena` keeps the packing fraction
 (6.6 %) and the lit fraction constant, so ``D`` and ``b`` grow as ``sqrt(N / 64)``.
@@ -56,7 +65,7 @@ from evojax_swarm import struct
 from evojax_swarm.physics import active2d as a
 from evojax_swarm.physics.active2d import constants as C
 from evojax_swarm.tasks.rollout import EpisodeTask, rollout
-from evojax_swarm.tasks.base import register_task
+from evojax_swarm.tasks.base import Evaluation, register_task
 
 Array = jax.Array
 
@@ -76,6 +85,9 @@ __all__ = [
     "persistence_time",
     "tau_run_for_persistence",
     "diffusion_limited_fraction",
+    "reversal_rate_for",
+    "PhototaxisPhysics",
+    "PhototaxisWorld",
     "Phototaxis",
 ]
 
@@ -119,6 +131,10 @@ def phototaxis_system(
     v0: float = C.V0_MORPHOBOT,
     rot_diffusion: float = 0.01,
     tau_run: float = C.TAU_RUN,
+    tau_tumble: float = C.TAU_TUMBLE,
+    pivot_rate: float = C.PIVOT_RATE,
+    pivot_reversal_rate: float = 0.0,
+    stopped_mobility: float = 1.0,
     neighbours: str = "auto",
 ) -> tuple[a.Spec, a.Params]:
     """Spec and params of the phototaxis arena: N Morphobots of one design (or a
@@ -126,8 +142,10 @@ def phototaxis_system(
     spot of ``spot_diameter`` (intensity 1 on a background of 0).
 
     ``neighbours="auto"`` takes the exact all-pairs path up to
-    :data:`DENSE_UP_TO` robots (cheaper there on CPU) and the cell grid above."""
-    kappa = kappa_of(design) if isinstance(design, str) else float(design)
+    :data:`DENSE_UP_TO` robots (cheaper there on CPU) and the cell grid above. The
+    numbers may be traced (a sweep builds its params under ``vmap``); the geometry and
+    the structure must be Python numbers."""
+    kappa = kappa_of(design) if isinstance(design, str) else design
     if neighbours == "auto":
         neighbours = "dense" if n_agents <= DENSE_UP_TO else "grid"
     walls = a.circle_arena(arena_diameter / 2)
@@ -141,6 +159,10 @@ def phototaxis_system(
         k_rep=k_rep,
         k_wall=k_rep,
         tau_run=tau_run,
+        tau_tumble=tau_tumble,
+        pivot_rate=pivot_rate,
+        pivot_reversal_rate=pivot_reversal_rate,
+        stopped_mobility=stopped_mobility,
     )
     return spec, params
 
@@ -218,12 +240,14 @@ def run_and_tumble_diffusion(
     tau_tumble: float = C.TAU_TUMBLE,
     pivot_rate: float = C.PIVOT_RATE,
     rot_diffusion: float = 0.01,
+    reversal_rate: float = 0.0,
 ) -> float:
     """Long-time diffusion constant (m^2/s) of active2d's run-and-tumble (exponential
-    phases, pivots of random sign, rotational noise): ``D = v0^2 p_run Re(sum c/-lam) / 2``
-    from the three-state orientation process (see tests/test_active2d_run_tumble.py)."""
-    ra, rb, w, d_r = 1 / tau_run, 1 / tau_tumble, pivot_rate, rot_diffusion
-    m = np.array([[-ra - d_r, rb, rb], [ra / 2, -rb + 1j * w - d_r, 0], [ra / 2, 0, -rb - 1j * w - d_r]])
+    phases, pivots of random sign reversing at ``reversal_rate``, rotational noise):
+    ``D = v0^2 p_run Re(sum c/-lam) / 2`` from the three-state orientation process (see
+    tests/test_active2d_run_tumble.py and studies/morphobots_calibration.py)."""
+    ra, rb, w, d_r, g = 1 / tau_run, 1 / tau_tumble, pivot_rate, rot_diffusion, reversal_rate
+    m = np.array([[-ra - d_r, rb, rb], [ra / 2, -rb + 1j * w - d_r - g, g], [ra / 2, g, -rb - 1j * w - d_r - g]])
     lam, vec = np.linalg.eig(m)
     coef = vec[0] * np.linalg.solve(vec, np.array([1, 0, 0]))
     p_run = tau_run / (tau_run + tau_tumble)
@@ -235,13 +259,35 @@ def persistence_time(
     tau_tumble: float = C.TAU_TUMBLE,
     pivot_rate: float = C.PIVOT_RATE,
     rot_diffusion: float = 0.01,
+    reversal_rate: float = 0.0,
 ) -> float:
     """Crossover (s) of active2d's run-and-tumble MSD from ballistic (``p_run v0^2 t^2``)
-    to diffusive (``4 D t``): ``4 D / (p_run v0^2)``. 4.3 s for the paper's numbers
-    (tau_run 2 s, tau_tumble 4 s, 45 deg/s); the paper quotes tau_P ~ 18 s."""
-    p_run = tau_run / (tau_run + tau_tumble)
-    d = run_and_tumble_diffusion(1.0, tau_run, tau_tumble, pivot_rate, rot_diffusion)
-    return 4 * d / p_run
+    to diffusive (``4 D t``): ``4 D / (p_run v0^2)``, in closed form
+    ``2 / (D_r + a (1 - b / B))``, ``B = b + D_r + w^2 / (b + D_r + 2 gamma)`` (a = 1/tau_run,
+    b = 1/tau_tumble, w the pivot rate). 4.3 s for the paper's numbers with gamma = 0;
+    the paper quotes tau_P ~ 18 s."""
+    a_, b, w, d = 1 / tau_run, 1 / tau_tumble, pivot_rate, rot_diffusion
+    big_b = b + d + w**2 / (b + d + 2 * reversal_rate)
+    return 2.0 / (d + a_ * (1 - b / big_b))
+
+
+def reversal_rate_for(
+    target: float,
+    tau_run: float = C.TAU_RUN,
+    tau_tumble: float = C.TAU_TUMBLE,
+    pivot_rate: float = C.PIVOT_RATE,
+    rot_diffusion: float = 0.01,
+) -> float:
+    """The pivot reversal rate gamma (1/s) for which :func:`persistence_time` is
+    ``target`` (closed form); raises if no gamma >= 0 gives it."""
+    b, d = 1 / tau_tumble, rot_diffusion
+    c = 2.0 / target - d
+    cos_turn = 1 - c * tau_run  # the mean cosine b / B of one tumble's turn
+    gap = b / cos_turn - b - d if 0 < cos_turn < 1 else -1.0  # w^2 / (b + d + 2 gamma)
+    gamma = (pivot_rate**2 / gap - b - d) / 2 if c > 0 and gap > 0 else -1.0
+    if gamma < 0:
+        raise ValueError(f"no reversal rate gives tau_P = {target} s (tau_run {tau_run}, D_r {d})")
+    return float(gamma)
 
 
 def tau_run_for_persistence(target: float, **kw) -> float:
@@ -284,6 +330,46 @@ def diffusion_limited_fraction(
 # -- the trainer task (experiment f) ------------------------------------------------------
 
 
+@struct.dataclass
+class PhototaxisPhysics:
+    """The phototaxis task's physical numbers, all ``f32[]`` leaves (traced: a sweep is a
+    ``vmap``, a new value is no recompile).
+
+    v0: run speed (m/s); kappa: alignment parameter (1/m); rot_diffusion: D_r
+    (rad^2/s); k_rep: disc-disc and wall stiffness (N/m); tau_run, tau_tumble: mean
+    phase durations (s); pivot_rate: tumble pivot rate (rad/s); pivot_reversal_rate:
+    gamma (1/s); stopped_mobility: x mobility of a robot with its motors off.
+    """
+
+    v0: Array
+    kappa: Array
+    rot_diffusion: Array
+    k_rep: Array
+    tau_run: Array
+    tau_tumble: Array
+    pivot_rate: Array
+    pivot_reversal_rate: Array
+    stopped_mobility: Array
+
+
+@struct.dataclass
+class PhototaxisWorld:
+    """One phototaxis episode's state: the robots (:class:`~.active2d.World`) and the
+    integrator params built from its :class:`PhototaxisPhysics` (carried, so that every
+    step uses the physics the episode was reset with)."""
+
+    robots: a.World
+    params: a.Params
+
+    @property
+    def position(self) -> Array:
+        return self.robots.position
+
+    @property
+    def overflow(self) -> Array:
+        return self.robots.overflow
+
+
 @register_task("phototaxis")
 @dataclasses.dataclass(frozen=True)
 class Phototaxis(EpisodeTask):
@@ -297,6 +383,11 @@ class Phototaxis(EpisodeTask):
     ``lit_fraction`` (the same), ``final_lit_fraction`` and ``overflow`` (1 if the
     contact grid dropped a pair: the fitness is then NaN, which every strategy ranks
     worst, and the logged ``mean/overflow`` shows it).
+
+    The physical fields (``v0``, ``k_rep``, ``rot_diffusion``, ``tau_run``,
+    ``tau_tumble``, ``pivot_reversal_rate``, ``stopped_mobility``; kappa from
+    ``design``) are only the defaults of :meth:`physics`; :meth:`evaluate_with` runs
+    an episode under any traced :class:`PhototaxisPhysics`.
     """
 
     n_agents: int = 64
@@ -312,7 +403,10 @@ class Phototaxis(EpisodeTask):
     neighbours: str = "auto"
     v0: float = C.V0_MORPHOBOT
     rot_diffusion: float = 0.01
-    tau_run: float = C.TAU_RUN  # s; 8.95 gives the paper's persistence time of 18 s
+    tau_run: float = C.TAU_RUN
+    tau_tumble: float = C.TAU_TUMBLE
+    pivot_reversal_rate: float = 0.0  # 1/s; 5.65 with tau_run 2 s: the paper's tau_P = 18 s
+    stopped_mobility: float = 1.0
     sensor_noise: float = 0.0
 
     default_policy = ("perceptron", {"activation": "sigmoid"})
@@ -348,40 +442,69 @@ class Phototaxis(EpisodeTask):
             return scaled_arena(self.n_agents, arena_diameter=self.arena_diameter, spot_diameter=self.spot_diameter)
         return self.arena_diameter, self.spot_diameter
 
+    def physics(self) -> PhototaxisPhysics:
+        """The task fields' physics (kappa of ``design``)."""
+        f = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
+        return PhototaxisPhysics(
+            v0=f(self.v0), kappa=f(kappa_of(self.design)), rot_diffusion=f(self.rot_diffusion), k_rep=f(self.k_rep),
+            tau_run=f(self.tau_run), tau_tumble=f(self.tau_tumble), pivot_rate=f(C.PIVOT_RATE),
+            pivot_reversal_rate=f(self.pivot_reversal_rate), stopped_mobility=f(self.stopped_mobility),
+        )  # fmt: skip
+
     def system(self) -> tuple[a.Spec, a.Params]:
-        """The integrator's spec and params (built once per task, outside any trace)."""
+        """The integrator's spec and params under :meth:`physics` (built once per task,
+        outside any trace)."""
         return _task_system(self)
 
-    def reset(self, key: Array) -> a.World:
+    def params_of(self, physics: PhototaxisPhysics) -> a.Params:
+        """Integrator params of ``physics`` (traceable): the cached geometry of
+        :meth:`system` with these numbers."""
+        _, base = self.system()
+        n = self.n_agents
+        bodies = a.make_bodies(n, v0=physics.v0, kappa=physics.kappa, rot_diffusion=physics.rot_diffusion)
+        f = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
+        return struct.replace(
+            base, bodies=bodies, k_rep=f(physics.k_rep), k_wall=f(physics.k_rep), tau_run=f(physics.tau_run),
+            tau_tumble=f(physics.tau_tumble), pivot_rate=f(physics.pivot_rate),
+            pivot_reversal_rate=f(physics.pivot_reversal_rate), stopped_mobility=f(physics.stopped_mobility),
+        )  # fmt: skip
+
+    def reset_with(self, key: Array, physics: PhototaxisPhysics) -> PhototaxisWorld:
         k_place, k_world = jax.random.split(key)
-        spec, params = self.system()
+        spec, _ = self.system()
+        params = self.params_of(physics)
         position = random_placement(k_place, placement_sites(self.n_agents, self.arena[0]), self.n_agents)
-        return a.init_world(k_world, spec, params, position)
+        return PhototaxisWorld(robots=a.init_world(k_world, spec, params, position), params=params)
 
-    def observe(self, key: Array, world: a.World) -> Array:
-        _, params = self.system()
-        return sense(key, params.light, world.position, self.sensor_noise)[:, None]
+    def reset(self, key: Array) -> PhototaxisWorld:
+        return self.reset_with(key, self.physics())
 
-    def step(self, key: Array, world: a.World, actions: Array) -> a.World:
-        _, params = self.system()
-        world = struct.replace(world, drive=(actions[:, 0] > 0.5).astype(jnp.float32))
-        world, _ = a.rollout(fast_key(key), world, params, self.n_substeps)
-        return world
+    def evaluate_with(self, key: Array, thetas: Array, physics: PhototaxisPhysics):
+        """:meth:`evaluate` under ``physics`` (traced): ``jax.vmap`` it over a stacked
+        :class:`PhototaxisPhysics` for a sweep in one compiled call."""
+        fitness, components, _ = rollout(_WithPhysics(self, physics), key, thetas)
+        return Evaluation(fitness=fitness, components=components)
 
-    def init_score(self, world: a.World):
+    def observe(self, key: Array, world: PhototaxisWorld) -> Array:
+        return sense(key, world.params.light, world.position, self.sensor_noise)[:, None]
+
+    def step(self, key: Array, world: PhototaxisWorld, actions: Array) -> PhototaxisWorld:
+        robots = struct.replace(world.robots, drive=(actions[:, 0] > 0.5).astype(jnp.float32))
+        robots, _ = a.rollout(fast_key(key), robots, world.params, self.n_substeps)
+        return struct.replace(world, robots=robots)
+
+    def init_score(self, world: PhototaxisWorld):
         return jnp.zeros((), jnp.float32)
 
     def score(self, score, world, new_world, actions):
-        _, params = self.system()
-        return score + a.lit_fraction(params.light, new_world.position)
+        return score + a.lit_fraction(new_world.params.light, new_world.position)
 
-    def finalize(self, score, world: a.World):
-        _, params = self.system()
+    def finalize(self, score, world: PhototaxisWorld):
         mean_f = score / self.n_steps
         fitness = jnp.where(world.overflow, jnp.nan, mean_f)
         components = {
             "lit_fraction": mean_f[None],
-            "final_lit_fraction": a.lit_fraction(params.light, world.position)[None],
+            "final_lit_fraction": a.lit_fraction(world.params.light, world.position)[None],
             "overflow": world.overflow.astype(jnp.float32)[None],
         }
         return fitness[None], components
@@ -414,11 +537,25 @@ class Phototaxis(EpisodeTask):
         }
 
 
+class _WithPhysics:
+    """The task with its reset under given (traced) physics: what :meth:`Phototaxis.evaluate_with`
+    hands to the one episode loop. Lives only inside one trace."""
+
+    def __init__(self, task: Phototaxis, physics: PhototaxisPhysics):
+        self._task, self._physics = task, physics
+
+    def __getattr__(self, name):
+        return getattr(self._task, name)
+
+    def reset(self, key: Array) -> PhototaxisWorld:
+        return self._task.reset_with(key, self._physics)
+
+
 @functools.lru_cache(maxsize=16)
 def _recording_episode(task: Phototaxis, every: int):
     """The jitted episode behind :meth:`Phototaxis.record` (one per task: a second recording
     of the same task reuses its executable)."""
-    return jax.jit(lambda key, thetas: rollout(task, key, thetas, record_every=every))
+    return jax.jit(lambda key, thetas: rollout(task, key, thetas, record_every=every, record=lambda w: w.robots))
 
 
 @functools.lru_cache(maxsize=32)
@@ -429,5 +566,6 @@ def _task_system(task: Phototaxis) -> tuple[a.Spec, a.Params]:
         return phototaxis_system(
             task.n_agents, task.design, arena_diameter=d, spot_diameter=b, dt=task.physics_dt,
             k_rep=task.k_rep, capacity=task.capacity, v0=task.v0, rot_diffusion=task.rot_diffusion,
-            tau_run=task.tau_run, neighbours=task.neighbours,
+            tau_run=task.tau_run, tau_tumble=task.tau_tumble, pivot_reversal_rate=task.pivot_reversal_rate,
+            stopped_mobility=task.stopped_mobility, neighbours=task.neighbours,
         )  # fmt: skip

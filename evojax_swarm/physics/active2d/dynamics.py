@@ -63,7 +63,10 @@ checking that the integrator does not move a result (``rollout(...,
 integrator=heun_step)``).
 
 Disc roles: ``Bodies.active`` False is a passive movable disc (no propulsion, no
-pivots). Discs whose centre enters a hole are frozen and out of play.
+pivots). An active disc with ``drive = 0`` is a robot with its motors off (stopped in
+the light, or one of a wall of turned-off robots): the same disc with the same
+contacts, no propulsion, no pivots, its mobility times ``Params.stopped_mobility``.
+Discs whose centre enters a hole are frozen and out of play.
 """
 
 from __future__ import annotations
@@ -113,8 +116,10 @@ def velocities(world: World, params: Params, force: Array) -> tuple[Array, Array
     b = params.bodies
     running = ~world.tumbling if world.spec.run_and_tumble else jnp.ones_like(world.tumbling)
     propulsion = jnp.where(b.active & running, world.drive * b.v0, 0.0)
+    # a robot with its motors off (drive 0) may slide less easily than a vibrating one
+    mobility = b.mobility * jnp.where(b.active & (world.drive <= 0.0), params.stopped_mobility, 1.0)
     heading = world.heading
-    v = jax.vmap(_velocity)(heading, propulsion, b.mobility, force)
+    v = jax.vmap(_velocity)(heading, propulsion, mobility, force)
     omega = jax.vmap(_turning)(heading, v, b.kappa)
     if world.spec.run_and_tumble:
         pivoting = b.active & world.tumbling

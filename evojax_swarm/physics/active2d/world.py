@@ -24,7 +24,10 @@ Choice of defaults (the paper gives no simulation constants beyond Table 1):
   Stiffer discs need a proportionally smaller ``dt``;
 * ``rot_diffusion = 0.01 rad^2/s``: the robots' free runs are ballistic across the
   150-cm arena (Fig. 2D), so ``v0 / D_r`` must exceed ~1.5 m; here it is 5 m;
-* ``trans_diffusion = 0``.
+* ``trans_diffusion = 0``;
+* ``stopped_mobility = 1``: a robot with its motors off is the same disc with the same
+  contacts and mobility, only without propulsion (the paper does not say how easily a
+  switched-off Kilobot slides when pushed).
 """
 
 from __future__ import annotations
@@ -175,7 +178,10 @@ class Params:
     tau_run, tau_tumble: mean durations (s); pivot_rate: tumble turning rate (rad/s);
     pivot_reversal_rate: rate (1/s) at which a tumbling disc reverses its pivot
     direction (0: one direction per tumble, the model before the calibration of
-    ``studies/morphobots_calibration.py``; see :mod:`.dynamics`).
+    ``studies/morphobots_calibration.py``; see :mod:`.dynamics`);
+    stopped_mobility: factor on the mobility of an active disc whose motors are off
+    (``drive == 0``: a robot stopped in the light, a robot of a wall of turned-off
+    robots); 1, the default, pushes it as easily as a moving robot.
     """
 
     bodies: Bodies
@@ -191,6 +197,7 @@ class Params:
     tau_tumble: Array
     pivot_rate: Array
     pivot_reversal_rate: Array
+    stopped_mobility: Array
 
 
 def make_params(
@@ -208,6 +215,7 @@ def make_params(
     tau_tumble=C.TAU_TUMBLE,
     pivot_rate=C.PIVOT_RATE,
     pivot_reversal_rate=0.0,
+    stopped_mobility=1.0,
 ) -> Params:
     """Params with the defaults argued for in the module docstring."""
     f = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
@@ -225,6 +233,7 @@ def make_params(
         tau_tumble=f(tau_tumble),
         pivot_rate=f(pivot_rate),
         pivot_reversal_rate=f(pivot_reversal_rate),
+        stopped_mobility=f(stopped_mobility),
     )
 
 
