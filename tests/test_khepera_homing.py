@@ -1,7 +1,9 @@
 """Khepera homing (evojax_swarm.tasks.khepera_homing) and the Elman policy: the battery drains
 and recharges in the nest on a scripted path, an empty battery stops the scoring, the 12-5-2
-Elman network has the lecture's 102 parameters and its recurrence matters, and the jitted
-evaluation does not recompile."""
+Elman network has the lecture's 102 parameters and its recurrence matters, the jitted
+evaluation does not recompile, ``lives`` replays the evaluated episodes loop by loop, and the
+homing study's analyses (hidden unit fit, travelled over commanded distance) on known inputs.
+The study's quick profile itself runs in tests/test_studies.py."""
 
 import dataclasses
 
@@ -12,7 +14,7 @@ import pytest
 
 from evojax_swarm.physics.active2d import diffdrive
 from evojax_swarm.policies import make_policy
-from evojax_swarm.tasks import make_task
+from evojax_swarm.tasks import make_task, post_evaluate
 from evojax_swarm.tasks.khepera_homing import N_SENSORS, KheperaHoming
 
 #: noise-free, so that a scripted path is exact
@@ -160,3 +162,64 @@ def test_jitted_vmapped_evaluation_does_not_recompile():
         assert set(out.components) >= {"phi", "steps", "recharges"}
         assert bool(jnp.all((out.components["steps"] >= 1) & (out.components["steps"] <= task.n_steps)))
     assert len(traces) == 1
+
+
+def test_lives_are_the_evaluated_episodes():
+    """``lives`` replays the rollout's episodes (same keys, same draws), every loop kept."""
+    from evojax_swarm.tasks.khepera_homing import LIFE_FIELDS
+
+    task = make_task("khepera_homing", n_steps=30, battery_steps=10)
+    thetas = jax.random.normal(jax.random.key(7), (2, task.dim)) * 3.0
+    lives = task.lives(jax.random.split(jax.random.key(8), 3), thetas)
+    T = task.n_steps
+    assert set(LIFE_FIELDS) <= set(lives)
+    assert lives["position"].shape == (2, 3, T + 1, 2) and lives["battery"].shape == (2, 3, T + 1)
+    assert lives["motors"].shape == (2, 3, T, 2) and lives["hidden"].shape == (2, 3, T, task.n_hidden)
+    fitness, components = post_evaluate(task, thetas, jax.random.key(8), 3)  # trial k: split(key, 3)[k]
+    np.testing.assert_allclose(lives["fitness"], fitness, rtol=1e-6)
+    for name in ("steps", "recharges", "phi"):
+        np.testing.assert_allclose(lives[name], components[name], rtol=1e-6)
+    # frame 0 is the world after reset: full battery, alive, off the nest
+    assert np.all(lives["battery"][..., 0] == 1.0) and lives["alive"][..., 0].all()
+    assert not lives["in_nest"][..., 0].any()
+    # the loops lived are the steps counted; the battery drains one loop of charge off the nest
+    np.testing.assert_array_equal(lives["alive"][..., :-1].sum(-1), lives["steps"])
+    off = ~lives["in_nest"][..., 1:] & lives["alive"][..., :-1]
+    drop = lives["battery"][..., :-1] - lives["battery"][..., 1:]
+    np.testing.assert_allclose(drop[off], 1.0 / task.battery_steps, atol=1e-6)
+    assert np.all(lives["battery"][..., 1:][lives["in_nest"][..., 1:]] == 1.0)
+
+
+def test_hidden_analysis_finds_the_unit_that_codes_battery_and_back_and_forth_goes_nowhere():
+    from evojax_swarm.studies.homing import displacement_ratio, hidden_analysis, light_geometry
+
+    task = make_task("khepera_homing")
+    rng = np.random.default_rng(0)
+    K, T = 4, 40
+    position = rng.uniform(-0.15, 0.15, (K, T + 1, 2)).astype(np.float32)
+    heading = rng.uniform(-np.pi, np.pi, (K, T + 1)).astype(np.float32)
+    battery = rng.uniform(0, 1, (K, T + 1)).astype(np.float32)
+    hidden = rng.uniform(0, 1, (K, T, 5)).astype(np.float32)
+    distance, orientation = light_geometry(task, position, heading)
+    hidden[..., 3] = 0.2 + 0.5 * battery[:, :-1] + 0.1 * distance[:, :-1]  # exactly linear in the terms
+    alive = np.ones((K, T + 1), bool)
+    alive[0, 20:] = False  # a life that ends early: its frozen loops are left out
+    hidden[0, 20:, 3] = 5.0
+    lives = {"position": position, "heading": heading, "battery": battery, "hidden": hidden, "alive": alive}
+    out = hidden_analysis(task, lives)
+    assert out["unit"] == 3 and out["r2"][3] > 0.999 and out["r2"][:3].max() < 0.5
+    np.testing.assert_allclose(out["coefficients"][[0, 1, 4]], [0.2, 0.5, 0.1], atol=1e-4)
+    assert out["activation"].shape == (K * T - 20,)
+    # orientation 0 when facing the tower
+    cx, cy = task.nest_centre
+    d, o = light_geometry(task, np.zeros((1, 2), np.float32), np.asarray([np.arctan2(cy, cx)], np.float32))
+    np.testing.assert_allclose(o, 0.0, atol=1e-6)
+    np.testing.assert_allclose(d, np.hypot(cx, cy), rtol=1e-6)
+    # full speed ahead travels what V commands; reversing every loop earns V and goes nowhere
+    step = task.max_wheel_speed * task.control_dt
+    ahead = {"position": np.stack([np.arange(T + 1) * step, np.zeros(T + 1)], -1)[None],
+             "motors": np.ones((1, T, 2)), "alive": np.ones((1, T + 1), bool)}
+    assert abs(displacement_ratio(task, ahead) - 1.0) < 1e-6
+    shake = dict(ahead, position=np.zeros((1, T + 1, 2)), motors=np.tile([[[1.0, 1.0]], [[0.0, 0.0]]], (T // 2, 1, 1))
+                 .reshape(1, T, 2))
+    assert displacement_ratio(task, shake) == 0.0

@@ -33,7 +33,7 @@ def test_every_lecture_study_is_registered_with_its_claims():
         assert study.seed == "000" and study.claims
         assert all(c.id.startswith("000.") for c in study.claims)
     homing = STUDIES["homing"]
-    assert homing.run is None and homing.measure is None and "issue 22" in homing.not_built
+    assert homing.run is not None and homing.measure is not None and not homing.not_built
 
 
 @pytest.mark.parametrize("profile", [None, "quick"])

@@ -6,8 +6,7 @@ The lecture's experiment (seed 000, "Evolving homing behavior"; Floreano & Monda
 differential drive, 8 ray-cast IR proximity sensors):
 
 - arena: a rectangle of ``arena_width`` x ``arena_height`` = 45 x 40 cm with a
-  boundary wall (the size Floreano & Mondada give for their arena; the lecture's
-  slides show the set-up but no size);
+  boundary wall (assumed; see below);
 - nest: the charging area, a disc of radius ``nest_radius`` painted on the floor and
   centred on one corner (``+x, +y``), so a quarter of it lies in the arena; a light
   tower stands above it (the slides: "light tower", charger in a corner);
@@ -36,6 +35,9 @@ The episode is a fixed-length scan of ``n_steps`` with an ``alive`` flag: once t
 battery is empty the motors stop and nothing more is scored. Logged per episode:
 ``phi`` (the fitness), ``steps`` (control loops lived), ``recharges`` (entries into
 the nest), ``speed`` and ``clearance`` (mean ``V`` and ``1 - i`` per step lived).
+:meth:`KheperaHoming.lives` lives the same episodes again with every control loop kept
+(pose, battery, floor sensor, light readings, motor outputs, hidden activations), for
+the homing study's pictures and its analysis of the hidden layer.
 
 Controller: the ``elman`` policy (:class:`~evojax_swarm.policies.Elman`), 12 inputs,
 ``n_hidden`` = 5 recurrent sigmoid hidden units, 2 sigmoid motor outputs = 102
@@ -43,16 +45,35 @@ parameters. The world keeps the hidden activations (``context``) and ``observe``
 appends them to the 12 readings; the policy returns them beside the two motor
 outputs, which map to wheel speeds ``(2 o - 1) v_max``.
 
+Sources. The lecture's slides (seed 000, "Evolving homing behavior") give the fitness, the
+150-loop maximum, the 102 parameters, real-to-real encoding and 240 generations, and show
+the set-up (light tower, charging area, the robot's sensors) without sizes or times. Of
+Floreano & Mondada 1996 only the abstract could be read from the public sources at hand
+(EPFL Infoscience record 63879: a discrete-time recurrent network, evolution entirely on
+the real robot, a battery charger located and periodically returned to, an internal
+topographic map "as function of location and remaining energy"); the numbers below that
+cite the paper are recalled from it and could not be checked.
+
 Assumed, with why:
 
+- ``arena_width`` x ``arena_height`` = 45 x 40 cm: Floreano & Mondada 1996's arena as
+  recalled ("40x45 cm"; not verified, the slides give no size);
 - ``battery_steps = 50``: a full battery lasts 50 control loops, a third of the
-  maximal life (the brief of issue 22 reading Floreano & Mondada 1996; the lecture
-  gives only the 150);
+  maximal life (the brief of issue 22 reading Floreano & Mondada 1996; not verified; the
+  lecture gives only the 150);
 - ``control_dt = 0.3`` s: the Khepera's sensorimotor cycle in Floreano & Mondada's
-  on-board evolution was about 300 ms (recalled from the papers, not in the slides);
+  on-board evolution, recalled as about 300 ms (not verified; not in the slides). With
+  ``max_wheel_speed`` = 0.1 m/s a loop moves the robot at most 3 cm, so a full battery
+  carries it 1.5 m, about 2.5 arena diagonals;
 - ``nest_radius = 0.08`` m (ours: a charger a few robot diameters wide, reachable
   with the robot's centre while its body touches both walls);
-- the recharge is instantaneous and full (ours, following the brief);
+- the recharge is instantaneous and full (ours, following the brief; the lecture's
+  battery trace shows the level jump back to full at the nest);
+- ``V`` from the motor commands, not from travelled distance (as in
+  :mod:`~evojax_swarm.tasks.khepera`; the differential drive has no motor inertia, so a
+  robot that reverses its wheels every loop earns ``V`` without travelling — the
+  lecture's own note on obstacle avoidance in an open arena: "some of the evolved
+  individuals do straight back and forth movement and achieve high score");
 - the light: a point source above the nest corner; a sensor at angle ``a`` off the
   direction to the light reads ``(1 + cos a) / 2 / (1 + (d / light_scale)^2)`` with
   ``d`` its distance to the tower in the plane, ``light_scale = 0.15`` m, plus
@@ -60,6 +81,8 @@ Assumed, with why:
   The broad angular response and the fall-off are ours;
 - the lateral ambient sensors (0 and 5): ours (the lecture does not say which two);
 - the floor sensor is binary and noise-free (ours: black paint on a white floor);
+- the noise (``ir_noise``, ``light_noise``, ``wheel_noise`` = 0.05): ours, as in
+  ``khepera_obstacle_avoidance``;
 - robots start at a uniform random pose off the nest with a full battery (ours:
   Floreano & Mondada's robot started each life where the previous one left it).
 """
@@ -67,9 +90,11 @@ Assumed, with why:
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from evojax_swarm import struct
 from evojax_swarm.physics.active2d import diffdrive, raycast
@@ -80,7 +105,7 @@ from evojax_swarm.tasks.rollout import EpisodeTask
 
 Array = jax.Array
 
-__all__ = ["KheperaHoming", "HomingWorld", "N_SENSORS", "LIGHT_SENSORS"]
+__all__ = ["KheperaHoming", "HomingWorld", "N_SENSORS", "LIGHT_SENSORS", "LIFE_FIELDS"]
 
 N_IR = len(raycast.KHEPERA_IR_ANGLES)
 #: the Khepera sensors whose ambient-light readings the robot gets (left and right)
@@ -89,6 +114,8 @@ LIGHT_SENSORS = (0, 5)
 N_SENSORS = N_IR + len(LIGHT_SENSORS) + 2
 N_MOTORS = 2
 _PLACEMENT_TRIES = 32
+#: what :meth:`KheperaHoming.life` returns per control loop, beside the fitness and its components
+LIFE_FIELDS = ("position", "heading", "battery", "in_nest", "alive", "motors", "hidden", "light")
 
 
 @struct.dataclass
@@ -306,3 +333,74 @@ class KheperaHoming(EpisodeTask):
         # an invalid run (a contact was missed) is never a best
         fitness = jnp.where(world.pose.overflow, jnp.nan, components["phi"])
         return fitness, components
+
+    # -- lives, every control loop ------------------------------------------------
+    def lives(self, keys: Array, thetas: Array) -> dict[str, np.ndarray]:
+        """Lives of every genome of ``thetas`` (f32[R, dim]), one per key of ``keys`` (key[K]),
+        every control loop, as host arrays with leading axes ``[R, K]``.
+
+        Life ``(r, k)`` is the episode of ``evaluate(keys[k], thetas[r][None])`` (the
+        rollout's keys, the same draws), so ``keys = jax.random.split(key, K)`` gives the
+        lives of ``post_evaluate(task, thetas, key, K)``. Frame 0 is the world after
+        ``reset``, frame ``t + 1`` the world after loop ``t``: ``position`` f32[R, K, T + 1, 2]
+        (m), ``heading`` f32[R, K, T + 1] (rad), ``battery`` f32[R, K, T + 1] (level in
+        [0, 1]), ``in_nest`` and ``alive`` bool[R, K, T + 1], ``light`` f32[R, K, T + 1, 2]
+        (the ambient readings); per loop ``t``: ``motors`` f32[R, K, T, 2] (the motor
+        outputs in [0, 1], left then right, 0.5 standing still) and ``hidden``
+        f32[R, K, T, n_hidden] (the hidden activations computed at loop ``t``). Plus
+        ``fitness`` f32[R, K] and every fitness component f32[R, K]. ``T = n_steps``; loops
+        that begin with an empty battery (``alive[..., t]`` false) are kept, frozen.
+
+        Not the Evaluator's ``record``: that one promises a drawing registered in
+        :mod:`evojax_swarm.io.pictures`; the homing study draws these itself.
+        """
+        out = jax.device_get(_lives(self)(keys, jnp.asarray(thetas, jnp.float32)))
+        frames, per_loop, fitness, components = out
+        rec = {name: np.concatenate([np.asarray(first)[:, :, None], np.asarray(rest)], axis=2)
+               for name, (first, rest) in frames.items()}  # fmt: skip
+        rec.update({name: np.asarray(v) for name, v in per_loop.items()})
+        rec["fitness"] = np.asarray(fitness)
+        rec.update({name: np.asarray(v) for name, v in components.items()})
+        return rec
+
+    def life(self, key: Array, theta: Array) -> dict[str, np.ndarray]:
+        """One life of :meth:`lives` (no leading axis): the episode of ``evaluate(key, theta[None])``."""
+        return {name: v[0, 0] for name, v in self.lives(key[None], jnp.asarray(theta)[None]).items()}
+
+    def frame(self, world: HomingWorld) -> dict[str, Array]:
+        """What :meth:`lives` keeps of one world (the single robot's)."""
+        return {"position": world.pose.position[0], "heading": world.pose.theta[0],
+                "battery": self.battery_level(world)[0], "in_nest": world.in_nest[0], "alive": world.alive[0],
+                "light": world.light[0]}  # fmt: skip
+
+
+@functools.lru_cache(maxsize=16)
+def _lives(task: KheperaHoming):
+    """The jitted episode behind :meth:`KheperaHoming.lives`, vmapped over genomes and keys: the loop of
+    :func:`~evojax_swarm.tasks.rollout.rollout` (same keys, same order of draws) keeping
+    each loop's world, motors and hidden activations (one executable per task)."""
+
+    def episode(key, theta):
+        k_reset, k_run = jax.random.split(key)
+        world = task.reset(k_reset)
+        params = task.robot_params(theta[None])
+
+        def body(carry, step_key):
+            world, score = carry
+            k_obs, k_act, k_step = jax.random.split(step_key, 3)
+            obs = task.observe(k_obs, world)
+            actions = task.act(k_act, world, params, obs)
+            new_world = task.step(k_step, world, actions)
+            score = task.score(score, world, new_world, actions)
+            loop = {"motors": actions[0, :N_MOTORS], "hidden": actions[0, N_MOTORS:]}
+            return (new_world, score), (task.frame(new_world), loop)
+
+        keys = jax.random.split(k_run, task.n_steps)
+        (last, score), (frames, per_loop) = jax.lax.scan(body, (world, task.init_score(world)), keys)
+        fitness, components = task.finalize(score, last)
+        first = task.frame(world)
+        return ({name: (first[name], frames[name]) for name in first}, per_loop, fitness[0],
+                {name: v[0] for name, v in components.items()})  # fmt: skip
+
+    over_keys = jax.vmap(episode, in_axes=(0, None))
+    return jax.jit(jax.vmap(over_keys, in_axes=(None, 0)))
