@@ -41,6 +41,7 @@ from evojax_swarm.tasks.ant_aggregation import (
     AntWorld,
     mean_pair_distance,
     pair_deviation,
+    toward_target,
 )
 
 # The module-scoped fixtures compile once: every test of this module runs on one xdist worker
@@ -75,6 +76,25 @@ def test_registered_with_the_paper_structure():
     np.testing.assert_array_equal(sw.actuator, np.arange(40).reshape(5, 8))
     np.testing.assert_allclose(np.degrees(sw.hinge_range[:2]), [[-30, 30], [30, 70]], atol=1e-9)
     assert m.npair == 10 * 25  # torso + 4 shins against torso + 4 shins of every other ant
+    # the paper's readings (issue 23): AntBullet's progress and reset; no torso-floor contact
+    assert (task.progress, task.start_pose, task.torso_floor) == ("target", "antbullet", False)
+    torsos = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"ant{i}_torso_geom") for i in range(5)]
+    assert np.all(m.geom_conaffinity[torsos] == 0)  # only a fallen ant's torso would touch the floor
+    assert np.all(m.geom_conaffinity[sw.foot_geom.reshape(-1)] == 1)  # the feet stand on the floor
+    # the contact slots MJX allocates (its make_condim, no compile): 20 foot-floor + 3 x 8 ant-ant; with the
+    # torso's floor contact 5 more; 4 ant-ant slots a group, 12 fewer; no pair inside one ant
+    from mujoco.mjx._src import collision_driver
+
+    def slots(t):
+        dims = collision_driver.make_condim(t.swarm.model)
+        return len(dims), int(np.sum(np.where(dims == 1, 1, 2 * (dims - 1))))  # pyramidal: 2 (condim - 1) rows
+    assert slots(task) == (44, 104)  # + 40 joint-limit rows = 144
+    assert slots(AntAggregation(torso_floor=True)) == (49, 124)
+    assert slots(AntAggregation(max_ant_pairs=4)) == (32, 92)
+    ant_of = {int(b): i for i, bodies in enumerate(sw.ant_bodies) for b in bodies}
+    pairs = list(collision_driver.geom_pairs(m))
+    assert len(pairs) == 250 + 20 and not any(
+        ant_of.get(int(m.geom_bodyid[g1]), -1) == ant_of.get(int(m.geom_bodyid[g2]), -2) for g1, g2, _ in pairs)
     # the cross: centre + 4 at 2 m
     np.testing.assert_allclose(sw.start_xy, [[0, 0], [2, 0], [0, 2], [-2, 0], [0, -2]])
     # an unknown name: one line that lists the known ones (the scenario loader shows it as is)
@@ -91,6 +111,11 @@ def test_registered_with_the_paper_structure():
         AntAggregation(gate_max=0.5)
     with pytest.raises(ValueError, match="interlock"):
         AntAggregation(spacing=1.0)
+    with pytest.raises(ValueError, match=r"interlock at the start in the antbullet pose \(>= 1.76\)"):
+        AntAggregation(spacing=1.7)  # legs horizontal at the reset: they reach 0.88 m along x
+    assert AntAggregation(spacing=1.7, start_pose="rest").spacing == 1.7
+    with pytest.raises(ValueError, match="unknown start_pose"):
+        AntAggregation(start_pose="nope")
 
 
 def _hand_pose():
@@ -146,6 +171,12 @@ def test_observation_on_a_hand_set_pose():
     # ants 2-4 in the start pose: joints at mid range, feet 5 cm above the floor
     np.testing.assert_allclose(obs[2:, 8:24:2], 0.0, atol=1e-5)
     np.testing.assert_array_equal(obs[2:, 24:], 0.0)
+    # inputs 1-2 are the bearing of P's target from P's position: the progress rate of a short step
+    # along the torso's velocity is |v| cos(angle) = cos(a) v_x + sin(a) v_y in the heading frame
+    h = 1e-3  # s, along ant 0's world velocity (1, 0)
+    moved = world.xy.at[0].add(h * jnp.asarray(d.qvel[sw.root_dof[0]: sw.root_dof[0] + 2], jnp.float32))
+    rate = float(toward_target(world.xy[0], moved[0], jnp.asarray(task.target), task.control_dt)) * task.control_dt / h
+    assert rate == pytest.approx(o[2] * o[3] / 0.3 + o[1] * o[4] / 0.3, abs=2e-3)
     # the noise stays within U(-0.1, 0.1)
     noisy = np.asarray(task.observe(jax.random.key(0), world))
     assert np.all(np.abs(noisy - obs) <= 0.1 + 1e-6) and np.any(noisy != obs)
@@ -174,7 +205,7 @@ def test_mate_sensor_on_a_hand_set_pose():
 
 
 def test_fitness_components_on_a_scripted_step():
-    task = AntAggregation(n_agents=3, spacing=2.0, **FAST)
+    task = AntAggregation(n_agents=3, spacing=2.0, progress="displacement", **FAST)  # eq. 2 as printed
     dt = task.control_dt
     xy = jnp.array([[0.0, 0.0], [1.5, 0.0], [0.0, 2.0]])
     new_xy = xy + jnp.array([[0.03, 0.04], [0.0, 0.0], [0.0, 0.0]])  # ant 0 moves 5 cm
@@ -232,6 +263,51 @@ def test_fitness_components_on_a_scripted_step():
     assert float(big.step_rewards(small, small, jnp.zeros((5, 8)), jnp.zeros((5, 8)))["D"][0]) == pytest.approx(1.0)
 
 
+def test_progress_is_antbullets_potential_difference():
+    """P = potential(t) - potential(t-1), potential = -|t - pos| / dt (pybullet's calc_potential):
+    known displacements give known progress, in float32 without cancelling two ~1000 m distances,
+    and an episode's sum is the distance gained on the target over dt."""
+    task = AntAggregation(n_agents=3, **FAST)  # the paper's reading: target (1000, 0), progress "target"
+    dt, t = task.control_dt, np.array([1000.0, 0.0])
+    xy = np.array([[0.0, 0.0], [0.0, 2.0], [-3.0, 0.0]])
+    move = np.array([[0.05, 0.0], [0.0, 0.05], [-0.01, 0.02]])  # ahead, sideways, back and sideways
+    p = np.asarray(task.step_rewards(jnp.asarray(xy), jnp.asarray(xy + move), jnp.zeros((3, 8)),
+                                     jnp.zeros((3, 8)))["P"])
+    exact = (np.linalg.norm(t - xy, axis=1) - np.linalg.norm(t - xy - move, axis=1)) / dt  # float64
+    np.testing.assert_allclose(p, exact, rtol=1e-5, atol=1e-6)
+    # sideways earns almost nothing (the target is 0.1 deg off the y axis from there: -1e-4 m a step)
+    np.testing.assert_allclose(p, [0.05 / dt, 0.0, -0.01 / dt], atol=0.03)
+    naive = (jnp.linalg.norm(jnp.asarray(t - xy, jnp.float32), axis=1)
+             - jnp.linalg.norm(jnp.asarray(t - xy - move, jnp.float32), axis=1)) / dt
+    assert np.max(np.abs(np.asarray(naive) - exact)) > 100 * np.max(np.abs(p - exact))  # why the rewrite
+    # a random walk of 200 steps: the sum telescopes to (|t - pos(0)| - |t - pos(T)|) / dt
+    path = np.cumsum(np.random.default_rng(0).normal(0.01, 0.02, (201, 3, 2)), axis=0) + xy
+    step = jax.jit(jax.vmap(lambda a, b: task.step_rewards(a, b, jnp.zeros((3, 8)), jnp.zeros((3, 8)))["P"]))
+    total = np.asarray(step(jnp.asarray(path[:-1], jnp.float32), jnp.asarray(path[1:], jnp.float32))).sum(0)
+    np.testing.assert_allclose(total * dt, np.linalg.norm(t - path[0], axis=1) - np.linalg.norm(t - path[-1], axis=1),
+                               rtol=1e-4, atol=1e-5)
+
+
+def test_the_start_poses():
+    """AntBullet's reset: every hinge at U(-0.1, 0.1) rad about 0 and the torso at ant.xml's 0.75 m (the
+    input z - z_init starts at 0); the standing pose: the noise about the ankles' mid range."""
+    sw = ants.build()
+    bullet, rest = ants.start_qpos(sw, "antbullet"), ants.start_qpos(sw, "rest")
+    np.testing.assert_array_equal(bullet[sw.hinge_qpos], 0.0)
+    np.testing.assert_array_equal(bullet[sw.root_qpos + 2], ants.ANTBULLET_START_HEIGHT)
+    np.testing.assert_array_equal(rest, sw.qpos_init)
+    np.testing.assert_allclose(np.degrees(np.abs(rest[sw.hinge_qpos[0][1::2]])), 50.0)  # mid range of 30..70
+    assert ants.min_spacing("antbullet") == pytest.approx(2 * (0.2 + 0.2 + 0.4 + 0.08))
+    # the reset's qpos (the rest of reset is MJX kinematics, run by every rollout)
+    for pose, base in (("antbullet", bullet), ("rest", rest)):
+        task = AntAggregation(start_pose=pose, **FAST)
+        q = np.asarray(task.initial_qpos(jax.random.key(0)))
+        noise = q[sw.hinge_qpos] - base[sw.hinge_qpos]
+        assert np.all(np.abs(noise) <= 0.1) and np.std(noise) > 0.03  # U(-0.1, 0.1)
+        np.testing.assert_allclose(np.delete(q, sw.hinge_qpos.reshape(-1)), np.delete(base, sw.hinge_qpos.reshape(-1)),
+                                   rtol=1e-6)  # nothing else moved: the torsos at their start heights
+
+
 # The per-step values of the flag-based code this registry replaced (fitness_variant, gate_penalty;
 # commit ba4486b), taken from it on a scripted step of three ants, eagerly on the CPU (float32):
 # the named fitness functions and the ``progress`` readings reproduce them bit for bit.
@@ -269,7 +345,7 @@ BEFORE = [  # (old keys, new keys, the components that differ from BEFORE_COMPON
 @pytest.mark.parametrize("old, new, differ, f_before", BEFORE, ids=[",".join(f"{k}={v}" for k, v in b[1].items()) for b in BEFORE])
 def test_named_fitness_reproduces_the_flags_bit_for_bit(old, new, differ, f_before):
     del old  # documents the flags each case replaces
-    task = AntAggregation(n_agents=3, **FAST, **new)
+    task = AntAggregation(n_agents=3, **FAST, **{"progress": "displacement", **new})  # the flags' default P
     xy = jnp.array(_XY)
     motors = jnp.zeros((3, 8)).at[0].set(1.0).at[1, 0].set(0.5).at[2, 3].set(-0.3)
     joints = jnp.zeros((3, 8)).at[0, :3].set(1.0).at[1, 0].set(-0.995).at[2, 0].set(0.98)
@@ -279,7 +355,16 @@ def test_named_fitness_reproduces_the_flags_bit_for_bit(old, new, differ, f_befo
     assert set(r) == set(expected)
     for k, v in r.items():
         assert v.dtype == jnp.float32 and v.shape == (3,), k
+        if new.get("progress") == "target" and k in ("P", "F"):
+            # issue 23 rewrote the difference of two distances without float32's cancellation: the old
+            # values were 2e-5 off float64, the new ones agree with it to 1e-6
+            np.testing.assert_allclose(np.asarray(v), np.asarray(expected[k], np.float32), rtol=5e-5, err_msg=k)
+            continue
         np.testing.assert_array_equal(np.asarray(v), np.asarray(expected[k], np.float32), err_msg=k)
+    if new.get("progress") == "target":
+        t, a = np.array(new["target"]), np.array(_XY)
+        exact = (np.linalg.norm(t - a, axis=1) - np.linalg.norm(t - a - np.array(_MOVE), axis=1)) / task.control_dt
+        np.testing.assert_allclose(np.asarray(r["P"]), exact, rtol=1e-6, atol=1e-6)
 
 
 def test_the_before_after_table_covers_both_registries():
@@ -287,7 +372,9 @@ def test_the_before_after_table_covers_both_registries():
     assert {new.get("progress", "displacement") for _, new, _, _ in BEFORE} == set(ANT_PROGRESS)
 
 
-# scenario -> (fitness, gate_max, mate sensor, waypoint 10 m ahead with progress towards it)
+# scenario -> (fitness, gate_max, mate sensor, waypoint 10 m ahead with progress towards it); the paper's
+# scenario reads P as AntBullet's progress from AntBullet's reset, the variants keep the readings of their
+# committed runs (eq. 2's displacement unless a waypoint, the standing start pose)
 ANT_SCENARIOS = {
     "ant_aggregation": ("eq6", math.inf, False, False),
     "ant_aggregation_variant": ("cohesion", math.inf, False, False),
@@ -311,14 +398,20 @@ def test_fitness_variant_scenarios(scenario):
     assert task.mate_sensor == mates and task.obs_dim == (31 if task.mate_sensor else 28)
     assert (task.fitness, task.gate_max, task.kernel_width) == (fitness, gate_max, 0.5)
     # a shared waypoint 10 m ahead, progress towards it
-    assert (task.target, task.progress) == (((10.0, 0.0), "target") if rendezvous else ((1000.0, 0.0), "displacement"))
+    paper = scenario == "ant_aggregation"
+    assert (task.target, task.progress) == (((10.0, 0.0), "target") if rendezvous else
+                                            ((1000.0, 0.0), "target" if paper else "displacement"))
+    assert task.start_pose == ("antbullet" if paper else "rest") and not task.torso_floor
     assert exp.config["generations"] == 1250 and exp.config["description"]
     staged = {"ant_aggregation_staged": ("ant_aggregation", "ant_aggregation_formation_cap"),
               "ant_aggregation_staged_rendezvous": ("ant_aggregation_formation_net", "ant_aggregation_rendezvous")}
+    # the staged runs' first stage is eq. 6 as it was run before issue 23
+    before = {"ant_aggregation": {"progress": "displacement", "start_pose": "rest"}}
     if scenario in staged:  # the first 80 generations are exactly the first scenario's, the rest the second's
         first, last = staged[scenario]
         [(until, stage)] = exp.stages
-        assert until == 80 and stage.task == build(load_scenario(first)).task
+        assert until == 80
+        assert stage.task == dataclasses.replace(build(load_scenario(first)).task, **before.get(first, {}))
         assert task == build(load_scenario(last)).task
     else:
         assert exp.stages == []
@@ -335,9 +428,9 @@ def test_fitness_variant_scenarios(scenario):
     assert quick.task.physics_dt == task.physics_dt and quick.task.n_substeps == 1
     assert quick.config["post"]["episodes"] == 1
     assert quick.task.fitness == fitness and all(u < 2 for u, _ in quick.stages)
-    paper = build(load_scenario(scenario, profile="paper"))
-    assert (paper.config["budget_eval_steps"], paper.config["replications"]) == (5e7, 30)
-    assert paper.task == task
+    protocol = build(load_scenario(scenario, profile="paper"))
+    assert (protocol.config["budget_eval_steps"], protocol.config["replications"]) == (5e7, 30)
+    assert protocol.task == task
 
 
 def test_a_fall_masks_the_rest_of_the_episode():

@@ -3,10 +3,13 @@ Multi-Agent Systems: a Theoretical Framework" (§3-5, Tables 2-3, Figs. 2-5).
 
 evolution (§3-4, Table 3)
     ``scenarios/ant_aggregation.toml`` through the one run loop (``evolution/``): five
-    AntBullet ants in a 2 m cross, one 28 -> 50 tanh -> 8 MLP cloned on all five
-    (Table 2's inputs), OpenAI-ES (Algorithm 1: lambda = 20 symmetric pairs, sigma = 0.02,
-    Adam), fitness eq. 6 (``fitness = "eq6"``, P read as eq. 2's displacement), one episode
-    of up to 1000 steps per candidate, ended when an ant falls. The paper's protocol is the
+    AntBullet ants in a 2 m cross started from AntBullet's reset (hinges at U(-0.1, 0.1)
+    rad, torso at 0.75 m), one 28 -> 50 tanh -> 8 MLP cloned on all five (Table 2's
+    inputs), OpenAI-ES (Algorithm 1: lambda = 20 symmetric pairs, sigma = 0.02, Adam),
+    fitness eq. 6 (``fitness = "eq6"``, P read as AntBullet's progress towards the target,
+    ``progress = "target"``; the runs before issue 23 read it as eq. 2's displacement in any
+    direction), one episode of up to 1000 steps per candidate, ended when an ant falls (a
+    masked fixed-length scan: nothing after the fall is scored). The paper's protocol is the
     ``paper`` profile: 30 replications, each stopped by its budget of 5e7 evaluation steps
     (``budget_eval_steps``, counted from the episodes' ``steps``).
 post-evaluation (§4: "the generalization capability of the swarm is computed over 3
@@ -35,8 +38,10 @@ the converter of :mod:`.ant_aggregation_common`, the runs committed before the o
 (``benchmarks/results/mjx_ants_gpu_h100/paper/``: ``post_paper.jsonl`` ...; they predate
 ``on_course`` and ``spread``, so Fig. 5's claims are read from their drawn episode).
 
-What the paper leaves unstated and the task or scenario assumes (the cross's 2 m spacing,
-the fall height, P in metres per second, the solver) is listed in
+What the paper leaves unstated and the task or scenario assumes (the cross's 2 m spacing:
+eq. 5's D is numerically zero on it, and on any cross only the centre ant can score D, within
+~5 cm of 1.5 m, ``benchmarks/results/ant_aggregation_d_range/``; the fall height, P in metres
+per second, the solver) is listed in
 :mod:`evojax_swarm.tasks.ant_aggregation` and ``scenarios/ant_aggregation.toml``.
 The fitness and sensor variants of our own are the study :mod:`.ant_aggregation_variants`.
 """

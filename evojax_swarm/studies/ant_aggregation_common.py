@@ -45,6 +45,8 @@ __all__ = [
     "COMPONENTS",
     "GROUP",
     "OLD_POST_SEED",
+    "OLD_TASK",
+    "OLD_PAPER_TASK",
     "AntRun",
     "Tracks",
     "read_run",
@@ -69,6 +71,11 @@ COMPONENTS = ("F", "P", "D", "D_wide", "G", "S", "J")
 GROUP = ("travel", "spread", "on_course")
 #: the key ``benchmarks/mjx_ants.py reproduce`` post-evaluated on (``jax.random.key(10_000)``)
 OLD_POST_SEED = 10_000
+#: the task keys every committed old-format run had (issue 23 changed the scenarios' defaults):
+#: the standing start pose and the torso's floor contact; and the paper scenario's P, eq. 2's
+#: displacement (its variants' files keep theirs)
+OLD_TASK = {"start_pose": "rest", "torso_floor": True}
+OLD_PAPER_TASK = {**OLD_TASK, "progress": "displacement"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -161,6 +168,7 @@ def read_run(run_dir: Path, old_dir: Path, variant: str, scenario: str, tracks: 
         metrics = [convert_old_metrics(r, variant) for r in old]
         post = [convert_old_post(r) for r in _jsonl(old_dir / f"post_{variant}.jsonl")]
         cfg = config.load(scenario)
+        cfg["task"].update(OLD_PAPER_TASK if scenario == "ant_aggregation" else OLD_TASK)  # as they were run
         source = f"{old_dir}/*_{variant}.* (benchmarks/mjx_ants.py reproduce, read by the converter)"
         tracks = old_dir / f"tracks_{variant}.npz"
     for r in metrics:

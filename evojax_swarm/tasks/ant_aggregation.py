@@ -13,11 +13,18 @@ a Theoretical Framework" (seed 004), §3-4, Tables 2-3, eqs. 1-6:
   step in which an ant falls (that step still scores, as in AntBullet's loop) the
   world is frozen and nothing more is scored; a non-finite physics step counts as
   a fall and is discarded;
-- noise: every hinge starts at its rest angle + U(-0.1, 0.1) rad (§4, "a small
-  amount of noise is added to the joints' initial positions"; AntBullet's reset);
-  observations get U(-0.1, 0.1) and motor outputs U(-0.01, 0.01) (Table 3's
-  "input noise" / "output noise"; the paper's §4 ties "input noise" to the
-  joints' initial positions, so ``obs_noise = 0`` reads Table 3 that way).
+- noise: every hinge starts at U(-0.1, 0.1) rad (§4, "a small amount of noise is
+  added to the joints' initial positions"): ``start_pose = "antbullet"`` is
+  AntBullet's reset, the hinges at 0 + U(-0.1, 0.1) (the ankles below their
+  ranges, so the joint limits fold the legs down in the first steps) and the torso
+  at ant.xml's 0.75 m (pybullet's ``pybullet_envs/robot_locomotors.py``,
+  ``WalkerBase.robot_specific_reset``: ``reset_current_position(uniform(-0.1,
+  0.1), 0)`` on every joint); ``"rest"`` (ours, the runs before issue 23) adds the
+  noise to a standing pose, the ankles at mid range (:func:`~evojax_swarm.physics.
+  mjx.ants.start_qpos`). Observations get U(-0.1, 0.1) and motor outputs
+  U(-0.01, 0.01) (Table 3's "input noise" / "output noise"; the paper's §4 ties
+  "input noise" to the joints' initial positions, so ``obs_noise = 0`` reads Table 3
+  that way).
 
 Observation of one ant, f32[28] (Table 2 = AntBullet's state; clipped to [-5, 5]):
 
@@ -57,14 +64,25 @@ policy becomes 31 -> 50 tanh -> 8)::
 Fitness components (per control step, per ant i, summed over the episode; eqs. 2-5):
 
 - P_i, the locomotion reward, read as ``progress`` says (``ANT_PROGRESS``):
-  ``"displacement"``, ||pos_i(t) - pos_i(t-1)|| / dt: eq. 2's displacement in
-  AntBullet's units (its progress is a potential difference divided by the control
-  step; the paper's reported fitness, ~1770 over at most 1000 steps with J ~ -0.25 per
-  step, needs P ~ 2 per step: metres per second, not metres per 16.5 ms step);
-  ``"target"``, AntBullet's progress towards the target, (|t - pos(t-1)| - |t - pos(t)|)
-  / dt, the reading under which the paper's "moving towards mates decreases P" holds.
-  It is a key of its own because it is orthogonal to how the terms combine: eq. 6 and
-  the ``wide`` fitness are each used with both readings;
+  ``"target"`` (the paper's: "progressing toward a target (P)", §5), AntBullet's
+  progress: pybullet's ``WalkerBase.calc_potential`` (``robot_locomotors.py``) is
+  the potential -|t - pos| / dt, with ``pos`` the planar ``body_xyz`` (the mean of
+  the parts' positions, as here), t the walk target (1000, 0) m and dt the control
+  step (``scene.dt`` = 0.0165 s), and ``WalkerBaseBulletEnv.step``
+  (``gym_locomotion_envs.py``) rewards ``progress = potential - potential_old``
+  each step, the old potential first taken at the reset. So P = (|t - pos(t-1)| -
+  |t - pos(t)|) / dt, in m/s towards the target; summed over an episode it is the
+  distance gained on the target over dt. Computed as (pos(t) - pos(t-1)) . (2t -
+  pos(t-1) - pos(t)) / (|t - pos(t-1)| + |t - pos(t)|) / dt, the same number
+  without float32's cancellation of two ~1000 m distances. Table 2's inputs 1-2 are
+  sin, cos of the bearing of the same t from the same pos (minus yaw), so
+  P = |v| cos(angle_to_target) to first order in dt. ``"displacement"``,
+  ||pos_i(t) - pos_i(t-1)|| / dt: eq. 2 as printed (any direction; the runs before
+  issue 23). Both are in AntBullet's units (the paper's reported fitness, ~1770 over
+  at most 1000 steps with J ~ -0.25 per step, needs P ~ 2 per step: metres per
+  second, not metres per 16.5 ms step). It is a key of its own because it is
+  orthogonal to how the terms combine: eq. 6 and the ``wide`` fitness are each used
+  with both readings;
 - D_i = exp(-100 dev_i) (eq. 5), dev_i = mean_{j != i} |1.5 m - d_ij| (``kernel_rate``,
   ``target_distance``), d_ij the planar distance;
 - D_wide_i = exp(-dev_i / w), eq. 5's kernel widened from 1 cm to w = ``kernel_width``
@@ -182,8 +200,16 @@ def displacement(xy: Array, new_xy: Array, target: Array, dt: float) -> Array:
 
 
 def toward_target(xy: Array, new_xy: Array, target: Array, dt: float) -> Array:
-    """AntBullet's progress: (|t - pos(t-1)| - |t - pos(t)|) / dt."""
-    return (jnp.linalg.norm(target - xy) - jnp.linalg.norm(target - new_xy)) / dt
+    """AntBullet's progress, potential(t) - potential(t-1) with potential = -|t - pos| / dt
+    (pybullet's ``WalkerBase.calc_potential``): (|t - pos(t-1)| - |t - pos(t)|) / dt.
+
+    Written as the difference of squares over the sum, a_old - a_new = (pos(t) - pos(t-1))
+    . (2 t - pos(t-1) - pos(t)) / (a_old + a_new): the same number, without float32
+    cancelling two ~1000 m distances that differ by millimetres."""
+    before, after = jnp.linalg.norm(target - xy), jnp.linalg.norm(target - new_xy)
+    gained = jnp.dot(new_xy - xy, 2.0 * target - xy - new_xy)
+    total = before + after
+    return jnp.where(total > 0, gained / jnp.where(total > 0, total, 1.0), 0.0) / dt
 
 
 ANT_PROGRESS = {"displacement": displacement, "target": toward_target}
@@ -236,6 +262,7 @@ class AntAggregation(EpisodeTask):
     n_substeps: int = 4
     fall_height: float = 0.26  # m: torso below it = fallen
     joint_noise: float = 0.1  # rad, U(-a, a) on every hinge at reset
+    start_pose: str = "antbullet"  # the pose the joint noise is added to (physics.mjx.ants.start_qpos)
     obs_noise: float = 0.1  # U(-a, a) on every input
     action_noise: float = 0.01  # U(-a, a) on every output
     obs_clip: float = 5.0
@@ -245,10 +272,11 @@ class AntAggregation(EpisodeTask):
     fitness: str = "eq6"  # a name in ANT_FITNESS
     kernel_width: float = 0.5  # m: D_wide's and G's kernel (the "wide", "cohesion*" and "formation*" fitnesses)
     gate_max: float = math.inf  # G capped here (1: scattering costs, tightening earns nothing)
-    progress: str = "displacement"  # how P is read: a name in ANT_PROGRESS
+    progress: str = "target"  # how P is read: a name in ANT_PROGRESS
     mate_sensor: bool = False  # ours: + range and bearing of the mates' centroid (inputs 28-30)
     ant_contacts: bool = True
     max_ant_pairs: int = 8  # ant-ant geom pairs kept per geom-type group (MJX broad phase)
+    torso_floor: bool = False  # the torso's floor contact (only ever touches after a fall: physics.mjx.ants)
     solver: str = ants_lib.SOLVER.solver  # CG, 4 iterations, 4 line-search steps (physics.mjx.ants)
     solver_iterations: int = ants_lib.SOLVER.iterations
     ls_iterations: int = ants_lib.SOLVER.ls_iterations
@@ -272,8 +300,12 @@ class AntAggregation(EpisodeTask):
             raise ValueError(f"gate_max must be >= 1 (G = 1 at the start), got {self.gate_max}")
         if len(self.target) != 2:
             raise ValueError(f"target is (x, y), got {self.target!r}")
-        if self.spacing < 1.5:
-            raise ValueError(f"spacing {self.spacing} m: neighbours' feet would interlock at the start (>= 1.5)")
+        if self.start_pose not in ("rest", "antbullet"):
+            raise ValueError(f"unknown start_pose {self.start_pose!r} (known: rest, antbullet)")
+        least = ants_lib.min_spacing(self.start_pose)
+        if self.spacing < least:
+            raise ValueError(f"spacing {self.spacing} m: neighbours' feet would interlock at the start in the "
+                             f"{self.start_pose} pose (>= {least:.2f})")
         object.__setattr__(self, "target", tuple(float(t) for t in self.target))
         self.solver_options  # noqa: B018  (validates the solver fields now, not at trace time)
         super().__post_init__()
@@ -294,7 +326,7 @@ class AntAggregation(EpisodeTask):
     @property
     def swarm(self) -> ants_lib.AntSwarmModel:
         return ants_lib.build(self.spacing, self.physics_dt, ants_lib.AntGeometry(), self.max_ant_pairs,
-                              self.ant_contacts, self.n_agents)
+                              self.ant_contacts, self.n_agents, self.torso_floor)
 
     @property
     def solver_options(self) -> stepping.SolverOptions:
@@ -309,11 +341,16 @@ class AntAggregation(EpisodeTask):
         """f32[n, 2]: mean of the centres of mass of each ant's bodies (AntBullet's body_xyz)."""
         return jnp.mean(data.xipos[jnp.asarray(self.swarm.ant_bodies)][..., :2], axis=1)
 
-    def reset(self, key: Array) -> AntWorld:
-        sw, mx = self.swarm, self.mjx_model
+    def initial_qpos(self, key: Array) -> Array:
+        """f32[nq]: the ``start_pose`` with U(-joint_noise, joint_noise) added to every hinge."""
+        sw = self.swarm
         hinges = jnp.asarray(sw.hinge_qpos).reshape(-1)
         noise = jax.random.uniform(key, hinges.shape, minval=-self.joint_noise, maxval=self.joint_noise)
-        qpos = jnp.asarray(sw.qpos_init, jnp.float32).at[hinges].add(noise)
+        return jnp.asarray(ants_lib.start_qpos(sw, self.start_pose), jnp.float32).at[hinges].add(noise)
+
+    def reset(self, key: Array) -> AntWorld:
+        sw, mx = self.swarm, self.mjx_model
+        qpos = self.initial_qpos(key)
         data = mjx.kinematics(mx, mjx.make_data(mx).replace(qpos=qpos))
         xy = self.ant_xy(data)
         return AntWorld(data=data, z_init=qpos[jnp.asarray(sw.root_qpos) + 2], xy=xy, alive=jnp.array(True),

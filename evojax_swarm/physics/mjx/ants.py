@@ -2,8 +2,12 @@
 
 Pagliuca, Vitanza et al., "Enhancing Aggregation in Locomotor Multi-Agent Systems"
 (seed 004), §4 and Fig. 1: five AntBullet robots start in a cross, one in the
-centre and four around it. The robot is the standard MuJoCo ant (the model behind
-PyBullet's AntBullet and brax's ``ant``), written here from its dimensions:
+centre and four around it. The robot is the standard MuJoCo ant (gym's and brax's
+``ant``), written here from its dimensions. PyBullet's AntBullet loads a variant of it
+(``pybullet_data/mjcf/ant.xml``): hips +-40 deg, ankles 30..100 deg, friction 1.5,
+geom margin 0.01, no foot spheres, and a motor torque of ``power * power_coef`` =
+2.5 x 100 = 250 N m per unit command (``robot_locomotors.py``, ``robot_bases.py``; its
+``gear`` is unused); those differences are not modelled here (yet):
 
 - torso: a sphere of radius 0.25 m with a free joint;
 - four legs along the diagonals (leg 1 at +x+y, 2 at -x+y, 3 at -x-y, 4 at +x-y,
@@ -29,19 +33,31 @@ anyway, and an iteration costs ``J p`` and ``J^T f``, where Newton would build t
 ``70 x 70`` Hessian ``M + J^T D J`` and factor it in every iteration. So there is no
 factorisation of the Hessian, and no path to the CPU LAPACK deadlock of :mod:`.stepping`.
 
-Size of one MJX step: ``nv = 70``, ``ncon = 49`` contact slots (25 floor, condim 3;
-24 ant-ant, condim 1), and ``efc_J`` f32[164, 70]: 100 pyramidal floor rows, 40
-joint-limit rows (every hinge, always present) and 24 ant-ant rows. MJX's dense
-linear algebra costs the same per world at any batch size, where C MuJoCo builds
-only the rows that are active.
+Size of one MJX step (``benchmarks/mjx_ants.py structure`` counts it): ``nv = 70``;
+contact slots: 20 foot-floor (condim 3) + 5 torso-floor with ``torso_floor`` +
+``3 * max_ant_pairs`` ant-ant (condim 1); constraint rows: 4 per floor contact
+(pyramidal), 40 joint-limit rows (every hinge, always present) and one per ant-ant
+slot. MJX's dense linear algebra costs the same per world at any batch size, where C
+MuJoCo builds only the rows that are active.
+
+Start pose (``start_qpos``): ``"rest"`` has the hips at 0, the ankles at the middle of
+their ranges and the feet ``drop`` above the floor; ``"antbullet"`` is AntBullet's
+reset (``WalkerBase.robot_specific_reset`` in pybullet's
+``pybullet_envs/robot_locomotors.py``): every hinge at its zero angle (the ankles
+below their ranges, legs horizontal; the limits push them down in the first steps)
+and the torso at ant.xml's 0.75 m. Either gets U(-0.1, 0.1) rad on every hinge from
+the task's reset.
 
 Contacts, pruned for MJX (its cost grows with every candidate pair, each one a
 fixed contact slot and constraint rows, whether touching or not):
 
-- floor: the torso and the four foot spheres of every ant (sphere-plane, one
-  contact each: 25 contacts, condim 3). The thighs and shins never reach the floor
-  before the torso or a foot does while the ankles stay in 30..70 deg; a torso on
-  the floor ends the episode (a fall) anyway;
+- floor: the four foot spheres of every ant (sphere-plane, one contact each: 20
+  contacts, condim 3). The thighs and shins never reach the floor before the torso
+  or a foot does while the ankles stay in 30..70 deg. The torso's floor contact is
+  built only with ``torso_floor=True``: a torso on the floor (below its radius of
+  0.25 m) is below AntBullet's fall height of 0.26 m, so the episode has ended by
+  the end of that control step and nothing after it is scored; without it, 5
+  contacts and 20 constraint rows fewer;
 - ant-ant: explicit ``<pair>`` s between the torso and the four shins of two
   different ants (torso-torso, torso-shin, shin-shin: 25 pairs per pair of ants,
   250 in all), frictionless (condim 1: one constraint row per contact, ants push
@@ -51,17 +67,24 @@ fixed contact slot and constraint rows, whether touching or not):
   interaction costs ``3 * max_ant_pairs`` rows instead of 250. The inner leg
   segments (within 0.57 m of the torso centre) are shielded by the torso and the
   shins, whose tips reach farthest;
-- no self-collisions inside one ant (the standard ant has none that matter: its
-  legs cannot reach each other within the joint ranges).
+- no self-collisions inside one ant: none is built (MJX's pair list has no geom pair
+  of two bodies of one ant). AntBullet loads its ant with Bullet's self-collision
+  flags excluding every parent link, so only segments of different legs could meet,
+  and they cannot within the hip ranges: the closest pair, two adjacent thighs
+  turned towards each other, stays 0.4 m apart at the hips and diverges (radius
+  0.08 m).
 
 Spacing of the cross (centre to each outer ant, along x and y): the paper gives
-none. In the start pose a foot tip lies 0.66 m along x and y from its torso centre
-(0.57 m of thigh and fixed capsule plus the shin at 50 deg), so two ants closer
-than 2 (0.66 + 0.08) = 1.48 m along an axis could start with interlocked feet,
-and with the hips swinging +-30 deg the legs of neighbours sweep up to ~0.85 m out.
-The default 2.0 m is the smallest round spacing that keeps neighbours clear of
-each other at the start, and it is above the fitness' target distance (1.5 m), so
-a swarm that keeps its initial formation earns no D (Fig. 3: D stays at zero).
+none (Fig. 1 shows the cross). In the rest pose a foot tip lies 0.66 m along x and y
+from its torso centre (0.4 m of fixed capsule and thigh plus the shin at 50 deg), so
+two ants closer than 2 (0.66 + 0.08) = 1.47 m along an axis start with interlocked
+feet; in AntBullet's pose (legs horizontal) the tips lie 0.8 m out, 1.76 m
+(:func:`min_spacing`); with the hips swinging +-30 deg the legs of neighbours sweep
+up to ~0.85 m out. The default 2.0 m is the smallest round spacing that keeps
+neighbours clear of each other at the start in either pose, and it is above the
+fitness' target distance (1.5 m), so a swarm that keeps its initial formation earns
+no D (Fig. 3: D stays at zero; on any cross only the centre ant can score D, and only
+within ~5 cm of 1.5 m: ``benchmarks/results/ant_aggregation_d_range/``).
 """
 
 from __future__ import annotations
@@ -86,6 +109,9 @@ __all__ = [
     "N_FEET",
     "ANTBULLET_DT",
     "SOLVER",
+    "ANTBULLET_START_HEIGHT",
+    "start_qpos",
+    "min_spacing",
 ]
 
 N_JOINTS = 8
@@ -99,6 +125,8 @@ ANKLE_RANGES = ((30.0, 70.0), (-70.0, -30.0), (-70.0, -30.0), (30.0, 70.0))
 HIP_RANGE = (-30.0, 30.0)
 #: the ant's solver options (module docstring, "Solver"): CG, 4 iterations, 4 line-search steps
 SOLVER = SolverOptions(solver="cg", iterations=4, ls_iterations=4)
+#: m: the torso height of AntBullet's reset (pybullet_data's mjcf/ant.xml, torso pos "0 0 0.75")
+ANTBULLET_START_HEIGHT = 0.75
 
 
 @dataclasses.dataclass(frozen=True)
@@ -137,14 +165,16 @@ def _f(x: float) -> str:
     return f"{x:.6g}"
 
 
-def ant_mjcf(prefix: str, xy, geometry: AntGeometry = AntGeometry()) -> str:
-    """One ant's ``<body>`` with every name prefixed by ``prefix``, torso above ``xy``."""
+def ant_mjcf(prefix: str, xy, geometry: AntGeometry = AntGeometry(), torso_floor: bool = False) -> str:
+    """One ant's ``<body>`` with every name prefixed by ``prefix``, torso above ``xy``
+    (``torso_floor``: the torso collides with the floor)."""
     g = geometry
     z = g.rest_height + g.drop
     out = [
         f'<body name="{prefix}torso" pos="{_f(xy[0])} {_f(xy[1])} {_f(z)}">',
         f'  <freejoint name="{prefix}root"/>',
-        f'  <geom name="{prefix}torso_geom" type="sphere" size="{_f(g.torso_radius)}" contype="0" conaffinity="1"/>',
+        f'  <geom name="{prefix}torso_geom" type="sphere" size="{_f(g.torso_radius)}" contype="0" '
+        f'conaffinity="{int(torso_floor)}"/>',
     ]
     for k, ((sx, sy), ankle) in enumerate(zip(LEG_SIGNS, ANKLE_RANGES), start=1):
         a, t, s = g.fixed_extent, g.thigh_extent, g.shin_extent
@@ -190,11 +220,12 @@ def swarm_mjcf(
     timestep: float = ANTBULLET_DT / 4,
     max_ant_pairs: int = 8,
     ant_contacts: bool = True,
+    torso_floor: bool = False,
 ) -> str:
     """The MJCF document: floor, ``len(positions)`` ants (prefixes ``ant0_`` ...), motors, pairs."""
     g = geometry
     prefixes = [f"ant{i}_" for i in range(len(positions))]
-    ants = "\n".join(ant_mjcf(p, xy, g) for p, xy in zip(prefixes, positions))
+    ants = "\n".join(ant_mjcf(p, xy, g, torso_floor) for p, xy in zip(prefixes, positions))
     motors = []
     for p in prefixes:
         for k in range(1, N_FEET + 1):
@@ -266,6 +297,7 @@ def build(
     max_ant_pairs: int = 8,
     ant_contacts: bool = True,
     n_ants: int = 5,
+    torso_floor: bool = False,
 ) -> AntSwarmModel:
     """Compile the cross of five ants (cached: the same arguments give the same object).
 
@@ -274,7 +306,7 @@ def build(
     if not 1 <= n_ants <= 5:
         raise ValueError(f"the cross holds 1 to 5 ants, got {n_ants}")
     positions = cross_formation(spacing)[:n_ants]
-    xml = swarm_mjcf(positions, geometry, timestep, max_ant_pairs, ant_contacts)
+    xml = swarm_mjcf(positions, geometry, timestep, max_ant_pairs, ant_contacts, torso_floor)
     model = mujoco.MjModel.from_xml_string(xml)
     n = n_ants
 
@@ -313,3 +345,25 @@ def build(
         foot_geom=np.stack([ids(G, [f"ant{i}_foot{k}" for k in range(1, N_FEET + 1)]) for i in range(n)]),
         qpos_init=qpos,
     )
+
+
+def start_qpos(swarm: AntSwarmModel, pose: str) -> np.ndarray:
+    """f64[nq]: the start pose ``pose`` (module docstring, "Start pose"), before the joint noise."""
+    if pose == "rest":
+        return swarm.qpos_init.copy()
+    if pose == "antbullet":
+        qpos = swarm.qpos_init.copy()
+        qpos[swarm.hinge_qpos.reshape(-1)] = 0.0
+        qpos[swarm.root_qpos + 2] = ANTBULLET_START_HEIGHT
+        return qpos
+    raise ValueError(f"unknown start pose {pose!r} (known: rest, antbullet)")
+
+
+def min_spacing(pose: str, geometry: AntGeometry = AntGeometry()) -> float:
+    """m: the cross spacing below which two neighbours' leg tips overlap in the start pose
+    ``pose`` (hips at 0): the tips facing each other lie at the same |y|, each ``reach``
+    along x from its torso, with radius ``leg_radius`` (rest: 1.47 m; antbullet: 1.76 m)."""
+    g = geometry
+    ankle = math.radians(g.ankle_rest) if pose == "rest" else 0.0
+    reach = g.fixed_extent + g.thigh_extent + g.shin_extent * math.cos(ankle)
+    return 2.0 * (reach + g.leg_radius)
