@@ -25,6 +25,7 @@ import math
 from typing import Any, Callable, Sequence
 
 import jax
+import jax.extend
 import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
@@ -224,13 +225,21 @@ class Trainer:
     def _chunk(self, state: TrainState, params: Any, n_active: Array):
         """``chunk`` generations under one scan; only the first ``n_active`` run."""
         self.trace_count += 1
-        shapes = jax.eval_shape(self._generation, state, params)[1]
+        # The generation is traced once: its jaxpr gives the metrics' shapes (for the skipped
+        # steps) and is replayed as the scan's body. Tracing an MJX generation takes seconds;
+        # eval_shape followed by a second trace inside the scan took twice that.
+        closed, (_, shapes) = jax.make_jaxpr(self._generation, return_shape=True)(state, params)
+        generation = jax.extend.core.jaxpr_as_fun(closed)
+        out_tree = jax.tree.structure((state, shapes))
+
+        def run(carry):
+            return jax.tree.unflatten(out_tree, generation(*jax.tree.leaves((carry, params))))
 
         def skip(carry):
             return carry, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
 
         def body(carry, i):
-            return jax.lax.cond(i < n_active, lambda c: self._generation(c, params), skip, carry)
+            return jax.lax.cond(i < n_active, run, skip, carry)
 
         return jax.lax.scan(body, state, jnp.arange(self.chunk))
 

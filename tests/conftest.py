@@ -9,6 +9,12 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # ~/.cache (tests/test_xla_cache.py tests that cache itself). The session cache below is a
 # fresh folder per test session instead.
 os.environ.setdefault("EVOJAX_SWARM_CACHE", "0")
+# The suite's cost is XLA's CPU compiles (two thirds of it); LLVM at -O1 instead of -O2 takes
+# a quarter to a third off each, and every bit-exact comparison of the suite holds at -O1 as
+# at -O2 (both were run). -O0 would halve the compiles but changes results by an ulp and
+# slows the longer runs several times. A level set by the caller is kept.
+if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=1").strip()
 
 import jax  # noqa: E402
 import pytest  # noqa: E402
