@@ -172,6 +172,28 @@ def experiment_params(table: dict, params_cls: type, where: str):
         raise ConfigError(f"{where}: {e}") from None
 
 
+#: the label of a sensitivity sweep's unchanged setting
+SWEEP_BASE = "base"
+
+
+def sweep_settings(sweep: Sequence[dict], known: Sequence[str], error: type[Exception] = ValueError) -> dict[str, dict]:
+    """A sensitivity profile's ``[[experiment.sweep]]`` tables as label -> overrides:
+    :data:`SWEEP_BASE` (none) first, then each entry (a unique string ``label`` and keys of
+    ``known``)."""
+    out: dict[str, dict] = {SWEEP_BASE: {}}
+    for entry in sweep:
+        label = entry.get("label")
+        keys = {k: v for k, v in entry.items() if k != "label"}
+        if not isinstance(label, str) or label in out:
+            raise error(f"experiment.sweep: every entry needs a unique string 'label' other than {SWEEP_BASE!r}, "
+                        f"got {label!r}")
+        unknown = set(keys) - set(known)
+        if unknown:
+            raise error(f"experiment.sweep[{label!r}]: unknown keys {sorted(unknown)} (known: {', '.join(known)})")
+        out[label] = keys
+    return out
+
+
 def read_experiment(ctx: StudyContext, name: str, params_cls: type) -> tuple[Any, int, dict]:
     """``scenarios/morphobots/<name>.toml`` under the study's profile (and the user's
     ``--set experiment.KEY=VALUE``): ``(params, seed, resolved scenario)``."""

@@ -53,7 +53,7 @@ D_EFF_PAPER = 4.22e-4
 EARLY_S = 600.0
 #: the keys a sweep entry may set (per-swarm leaves of the integrator params, or kappa's factor)
 SWEEP_KEYS = ("k_rep", "stopped_mobility", "pivot_reversal_rate", "kappa_factor", "rot_diffusion")
-BASE = "base"
+BASE = mc.SWEEP_BASE
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,17 +89,7 @@ class PhototaxisParams:
 
     def settings(self) -> dict[str, dict]:
         """label -> overrides: ``base`` (none) first, then the sweep's entries."""
-        out = {BASE: {}}
-        for entry in self.sweep:
-            label = entry.get("label")
-            keys = {k: v for k, v in entry.items() if k != "label"}
-            if not isinstance(label, str) or label in out:
-                raise ValueError(f"sweep: every entry needs a unique string 'label' other than {BASE!r}, got {label!r}")
-            unknown = set(keys) - set(SWEEP_KEYS)
-            if unknown:
-                raise ValueError(f"sweep[{label!r}]: unknown keys {sorted(unknown)} (known: {', '.join(SWEEP_KEYS)})")
-            out[label] = keys
-        return out
+        return mc.sweep_settings(self.sweep, SWEEP_KEYS)
 
 
 def run(ctx: StudyContext) -> dict:

@@ -328,16 +328,7 @@ def sensitivity(ctx: StudyContext, p: ScalingParams, seed: int) -> dict:
     ``morphobots_scaling_sensitivity.jsonl``."""
     if len(p.sizes) != 1:
         raise ConfigError(f"experiment.sweep: one size, got sizes = {list(p.sizes)}")
-    settings = {"base": {}}
-    for entry in p.sweep:
-        label = entry.get("label")
-        keys = {k: v for k, v in entry.items() if k != "label"}
-        if not isinstance(label, str) or label in settings:
-            raise ConfigError(f"experiment.sweep: every entry needs a unique string 'label' other than 'base', got {label!r}")
-        unknown = set(keys) - set(SWEEP_KEYS)
-        if unknown:
-            raise ConfigError(f"experiment.sweep[{label!r}]: unknown keys {sorted(unknown)} (known: {', '.join(SWEEP_KEYS)})")
-        settings[label] = keys
+    settings = mc.sweep_settings(p.sweep, SWEEP_KEYS, error=ConfigError)
     n, n_seeds = p.sizes[0], p.seeds
     labels = list(settings)
     system = {"dt": p.dt, "k_rep": p.k_rep, "capacity": p.capacity, "v0": p.v0, "rot_diffusion": p.rot_diffusion,

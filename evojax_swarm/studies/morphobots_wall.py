@@ -52,7 +52,7 @@ __all__ = ["WallParams", "wall_of_robots", "encounters", "run", "measure", "STUD
 
 #: the keys a sweep entry may set (per-world leaves of the integrator params)
 SWEEP_KEYS = ("stopped_mobility", "k_rep", "pivot_reversal_rate")
-BASE = "base"
+BASE = mc.SWEEP_BASE
 
 DESIGNS = ("aligner", "fronter")
 R = C.MORPHOBOT_RADIUS
@@ -94,17 +94,7 @@ class WallParams:
 
     def settings(self) -> dict[str, dict]:
         """label -> overrides: ``base`` (none) first, then the sweep's entries."""
-        out = {BASE: {}}
-        for entry in self.sweep:
-            label = entry.get("label")
-            keys = {k: v for k, v in entry.items() if k != "label"}
-            if not isinstance(label, str) or label in out:
-                raise ValueError(f"sweep: every entry needs a unique string 'label' other than {BASE!r}, got {label!r}")
-            unknown = set(keys) - set(SWEEP_KEYS)
-            if unknown:
-                raise ValueError(f"sweep[{label!r}]: unknown keys {sorted(unknown)} (known: {', '.join(SWEEP_KEYS)})")
-            out[label] = keys
-        return out
+        return mc.sweep_settings(self.sweep, SWEEP_KEYS)
 
 
 def wall_of_robots(length: float, rows: int = 3) -> np.ndarray:
