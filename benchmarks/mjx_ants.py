@@ -258,7 +258,8 @@ def check(args, out):
     keys = jax.random.split(jax.random.key(args.seed), args.episodes)
     for config in args.config:
         # the genome's own conditions (the run before issue 23): eq. 2's displacement, the standing pose
-        task = make_task(args, config, n_steps=args.n_steps, progress=args.progress, start_pose=args.start_pose)
+        task = make_task(args, config, n_steps=args.n_steps, progress=args.progress, start_pose=args.start_pose,
+                         ant_model=args.ant_model)
         n_pair = task.swarm.model.npair
 
         def active(world, n_pair=n_pair, task=task):
@@ -275,7 +276,7 @@ def check(args, out):
         comp = {k: np.asarray(v)[:, 0] for k, v in comp.items()}
         emit({**common_fields(task, config), "measure": "check", "genome": os.path.relpath(args.genome),
               "seed": args.seed, "episodes": args.episodes, "n_steps": task.n_steps, "progress": task.progress,
-              "start_pose": task.start_pose, "wall_s": round(wall, 1), **world_size(task),
+              "start_pose": task.start_pose, "ant_model": task.ant_model, "wall_s": round(wall, 1), **world_size(task),
               "F": [round(float(x), 3) for x in np.asarray(fit)[:, 0]],
               **{f"{k}_mean": round(float(np.mean(v)), 4) for k, v in comp.items()},
               **{f"{k}_std": round(float(np.std(v)), 4) for k, v in comp.items() if k in ("F", "P", "steps")},
@@ -325,6 +326,7 @@ def main(argv=None):
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--progress", default="displacement", help="P's reading (the default genome's: displacement)")
     c.add_argument("--start-pose", default="rest", help="the start pose (the default genome's: rest)")
+    c.add_argument("--ant-model", default="v1", help="the ant (the default genome's: v1; the paper scenario's: antbullet)")
     s.add_argument("--impl", nargs="+", choices=("jax", "warp"), default=["jax"], help="MJX implementations to time")
     s.add_argument("--batches", type=int, nargs="*", default=None)
     s.add_argument("--n-control", type=int, default=None, help="control steps (x4 physics steps) per timed MJX run")

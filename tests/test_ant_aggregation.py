@@ -50,6 +50,8 @@ pytestmark = pytest.mark.xdist_group("ant_aggregation")
 
 # Short episodes, one physics step per control step: every MJX compile here is small.
 FAST = dict(n_steps=4, n_substeps=1, control_dt=0.0165 / 4)
+# the standard ant of ``ants.build()``'s default, which the hand-set poses are written for
+V1 = dict(ant_model="v1")
 RESULTS = Path(__file__).resolve().parent.parent / "benchmarks" / "results"
 # the quick profile of the scenario and of the study, saved after every generation
 QUICK = ["chunk=1", "checkpoint_every=1"]
@@ -74,10 +76,11 @@ def test_registered_with_the_paper_structure():
     m = sw.model
     assert (m.nq, m.nv, m.nu) == (5 * 15, 5 * 14, 40)
     np.testing.assert_array_equal(sw.actuator, np.arange(40).reshape(5, 8))
-    np.testing.assert_allclose(np.degrees(sw.hinge_range[:2]), [[-30, 30], [30, 70]], atol=1e-9)
+    np.testing.assert_allclose(np.degrees(sw.hinge_range[:2]), [[-40, 40], [30, 100]], atol=1e-9)  # AntBullet's
     assert m.npair == 10 * 25  # torso + 4 shins against torso + 4 shins of every other ant
     # the paper's readings (issue 23): AntBullet's progress and reset; no torso-floor contact
     assert (task.progress, task.start_pose, task.torso_floor) == ("target", "antbullet", False)
+    assert task.ant_model == "antbullet"
     torsos = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"ant{i}_torso_geom") for i in range(5)]
     assert np.all(m.geom_conaffinity[torsos] == 0)  # only a fallen ant's torso would touch the floor
     assert np.all(m.geom_conaffinity[sw.foot_geom.reshape(-1)] == 1)  # the feet stand on the floor
@@ -116,6 +119,56 @@ def test_registered_with_the_paper_structure():
     assert AntAggregation(spacing=1.7, start_pose="rest").spacing == 1.7
     with pytest.raises(ValueError, match="unknown start_pose"):
         AntAggregation(start_pose="nope")
+    with pytest.raises(ValueError, match=r"^unknown ant_model 'nope' \(known: v1, antbullet\)$"):
+        AntAggregation(ant_model="nope")
+
+
+def _named(m, kind, names):
+    return np.asarray([mujoco.mj_name2id(m, kind, n) for n in names])
+
+
+def test_the_paper_scenario_has_antbullets_ant():
+    """The paper scenario's model, read from the compiled mjModel, has the numbers of pybullet's
+    AntBullet ant (mjcf/ant.xml's joint ranges and friction, its floor's friction combined by
+    Bullet's product, robot_locomotors.py's power x power_coef = 2.5 x 100 N m per unit command);
+    the variant scenarios keep the standard ant of the committed runs."""
+    task = build(load_scenario("ant_aggregation")).task
+    assert task.ant_model == "antbullet"
+    sw = task.swarm
+    m = sw.model
+    J, G = mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_GEOM
+    for i in range(5):
+        hips = _named(m, J, [f"ant{i}_hip_{k}" for k in range(1, 5)])
+        ankles = _named(m, J, [f"ant{i}_ankle_{k}" for k in range(1, 5)])
+        np.testing.assert_allclose(np.degrees(m.jnt_range[hips]), [[-40, 40]] * 4, atol=1e-9)
+        np.testing.assert_allclose(np.degrees(m.jnt_range[ankles]), [[30, 100], [-100, -30], [-100, -30], [30, 100]],
+                                   atol=1e-9)
+    assert np.all(m.jnt_limited[m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE])
+    # every actuator: 250 N m at a command of 1, commands clipped to [-1, 1]
+    np.testing.assert_array_equal(m.actuator_gear[:, 0], 250.0)
+    np.testing.assert_array_equal(m.actuator_ctrlrange, [[-1.0, 1.0]] * m.nu)
+    assert np.all(m.actuator_ctrllimited)
+    # the ant's geoms: ant.xml's friction 1.5; the floor (priority 1: its friction is every floor
+    # contact's) 1.5 x 0.8 = 1.2, the product Bullet gives an ant on the stadium's plane
+    floor = mujoco.mj_name2id(m, G, "floor")
+    ant = np.setdiff1d(np.arange(m.ngeom), [floor])
+    np.testing.assert_allclose(m.geom_friction[ant, 0], 1.5)
+    assert m.geom_friction[floor, 0] == pytest.approx(1.5 * 0.8)
+    assert m.geom_priority[floor] > m.geom_priority[ant].max()
+    # the foot spheres are massless contact geoms at the shins' tips, the shin capsule's end cap
+    feet = sw.foot_geom.reshape(-1)
+    shins = _named(m, G, [f"ant{i}_shin{k}_geom" for i in range(5) for k in range(1, 5)])
+    np.testing.assert_allclose(m.geom_size[feet, 0], m.geom_size[shins, 0])
+    assert np.all(m.geom_bodyid[feet] == m.geom_bodyid[shins])
+    np.testing.assert_allclose(np.linalg.norm(m.geom_pos[feet], axis=1), 2 * np.linalg.norm(m.geom_pos[shins], axis=1))
+    # the variants' ant: the standard one of the committed runs
+    v1 = build(load_scenario("ant_aggregation_mates")).task
+    mv = v1.swarm.model
+    assert v1.ant_model == "v1"
+    np.testing.assert_allclose(np.degrees(v1.swarm.hinge_range[:2]), [[-30, 30], [30, 70]], atol=1e-9)
+    np.testing.assert_array_equal(mv.actuator_gear[:, 0], 150.0)
+    np.testing.assert_array_equal(mv.geom_friction[:, 0], 1.0)
+    assert not np.any(mv.geom_priority)
 
 
 def _hand_pose():
@@ -141,7 +194,7 @@ def _hand_pose():
 
 
 def test_observation_on_a_hand_set_pose():
-    task = AntAggregation(**FAST)
+    task = AntAggregation(**V1, **FAST)
     sw, d = _hand_pose()
     data = mjx.put_data(sw.model, d)
     world = AntWorld(data=data, z_init=jnp.full(5, 0.5), xy=task.ant_xy(data), alive=jnp.array(True),
@@ -184,7 +237,7 @@ def test_observation_on_a_hand_set_pose():
 
 def test_mate_sensor_on_a_hand_set_pose():
     """Inputs 28-30 (ours): the bearing of the mates' centroid in the heading frame, and its range."""
-    task = AntAggregation(mate_sensor=True, **FAST)
+    task = AntAggregation(mate_sensor=True, **V1, **FAST)
     assert (task.obs_dim, task.dim) == (31, 50 * 32 + 8 * 51)
     sw, d = _hand_pose()
     data = mjx.put_data(sw.model, d)
@@ -193,7 +246,7 @@ def test_mate_sensor_on_a_hand_set_pose():
                      xy0=xy)
     obs = np.asarray(jax.jit(task.sensors)(world))
     assert obs.shape == (5, 31)
-    blind = np.asarray(AntAggregation(**FAST).sensors(world))
+    blind = np.asarray(AntAggregation(**V1, **FAST).sensors(world))
     np.testing.assert_array_equal(obs[:, :28], blind)  # Table 2's inputs unchanged
     # ant 0 (yaw +90 deg): its mates' centroid is the origin, (-0.3, 0.2) away
     bearing = math.atan2(0.2, -0.3) - math.pi / 2
@@ -300,7 +353,7 @@ def test_the_start_poses():
     assert ants.min_spacing("antbullet") == pytest.approx(2 * (0.2 + 0.2 + 0.4 + 0.08))
     # the reset's qpos (the rest of reset is MJX kinematics, run by every rollout)
     for pose, base in (("antbullet", bullet), ("rest", rest)):
-        task = AntAggregation(start_pose=pose, **FAST)
+        task = AntAggregation(start_pose=pose, **V1, **FAST)
         q = np.asarray(task.initial_qpos(jax.random.key(0)))
         noise = q[sw.hinge_qpos] - base[sw.hinge_qpos]
         assert np.all(np.abs(noise) <= 0.1) and np.std(noise) > 0.03  # U(-0.1, 0.1)
@@ -402,11 +455,12 @@ def test_fitness_variant_scenarios(scenario):
     assert (task.target, task.progress) == (((10.0, 0.0), "target") if rendezvous else
                                             ((1000.0, 0.0), "target" if paper else "displacement"))
     assert task.start_pose == ("antbullet" if paper else "rest") and not task.torso_floor
+    assert task.ant_model == ("antbullet" if paper else "v1")  # the variants keep the committed runs' ant
     assert exp.config["generations"] == 1250 and exp.config["description"]
     staged = {"ant_aggregation_staged": ("ant_aggregation", "ant_aggregation_formation_cap"),
               "ant_aggregation_staged_rendezvous": ("ant_aggregation_formation_net", "ant_aggregation_rendezvous")}
     # the staged runs' first stage is eq. 6 as it was run before issue 23
-    before = {"ant_aggregation": {"progress": "displacement", "start_pose": "rest"}}
+    before = {"ant_aggregation": {"progress": "displacement", "start_pose": "rest", "ant_model": "v1"}}
     if scenario in staged:  # the first 80 generations are exactly the first scenario's, the rest the second's
         first, last = staged[scenario]
         [(until, stage)] = exp.stages

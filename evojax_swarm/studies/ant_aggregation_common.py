@@ -72,9 +72,10 @@ GROUP = ("travel", "spread", "on_course")
 #: the key ``benchmarks/mjx_ants.py reproduce`` post-evaluated on (``jax.random.key(10_000)``)
 OLD_POST_SEED = 10_000
 #: the task keys every committed old-format run had (issue 23 changed the scenarios' defaults):
-#: the standing start pose and the torso's floor contact; and the paper scenario's P, eq. 2's
-#: displacement (its variants' files keep theirs)
-OLD_TASK = {"start_pose": "rest", "torso_floor": True}
+#: the standard ant's numbers (``ant_model = "v1"``, not AntBullet's), the standing start pose
+#: and the torso's floor contact; and the paper scenario's P, eq. 2's displacement (its
+#: variants' files keep theirs)
+OLD_TASK = {"ant_model": "v1", "start_pose": "rest", "torso_floor": True}
 OLD_PAPER_TASK = {**OLD_TASK, "progress": "displacement"}
 
 

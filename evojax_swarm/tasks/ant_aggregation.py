@@ -3,9 +3,14 @@
 Pagliuca, Vitanza et al., "Enhancing Aggregation in Locomotor Multi-Agent Systems:
 a Theoretical Framework" (seed 004), §3-4, Tables 2-3, eqs. 1-6:
 
-- five standard ants (:mod:`evojax_swarm.physics.mjx.ants`) start in a cross, one
+- five ants (:mod:`evojax_swarm.physics.mjx.ants`) start in a cross, one
   genome cloned on every ant (homogeneous, ``team_size == 1``): an MLP
-  28 -> 50 tanh -> 8 linear (Table 3);
+  28 -> 50 tanh -> 8 linear (Table 3). The ant is named by ``ant_model``
+  (``ANT_MODELS`` there): ``"antbullet"``, PyBullet's AntBullet ant (hips +-40 deg,
+  ankles 30..100 deg, floor friction 1.5 x 0.8, 250 N m per unit command; each number's
+  source in that module's docstring), the paper scenario's; ``"v1"``, the standard
+  MuJoCo ant's numbers (hips +-30 deg, ankles 30..70 deg, friction 1, 150 N m), the
+  model of the runs committed before it and of the variant scenarios that keep them;
 - control step 0.0165 s = 4 physics steps of 0.0165 / 4 s (AntBullet's frame skip);
   episodes of up to ``n_steps = 1000`` control steps, ended when any ant falls:
   torso height below 0.26 m (AntBullet's "alive" test: the torso sphere has a
@@ -44,7 +49,8 @@ index       input                                           units
 ==========  ==============================================  ====================
 
 Joints j = 0..7 are hip_1, ankle_1, ..., hip_4, ankle_4; output j drives joint j
-(motor value m_j clipped to [-1, 1], torque 150 m_j N m). angle_to_target =
+(motor value m_j clipped to [-1, 1], torque ``gear`` m_j: 250 m_j N m for
+``"antbullet"``, 150 m_j for ``"v1"``). angle_to_target =
 atan2(t_y - y, t_x - x) - yaw, with (x, y) the ant's position: the mean of the
 centres of mass of its 13 bodies (AntBullet's ``body_xyz``), and the walk target
 t = ``target`` = (1000, 0) m (AntBullet's, shared by the five ants: they walk towards
@@ -274,6 +280,7 @@ class AntAggregation(EpisodeTask):
     gate_max: float = math.inf  # G capped here (1: scattering costs, tightening earns nothing)
     progress: str = "target"  # how P is read: a name in ANT_PROGRESS
     mate_sensor: bool = False  # ours: + range and bearing of the mates' centroid (inputs 28-30)
+    ant_model: str = "antbullet"  # a name in physics.mjx.ants.ANT_MODELS ("v1": the runs before it)
     ant_contacts: bool = True
     max_ant_pairs: int = 8  # ant-ant geom pairs kept per geom-type group (MJX broad phase)
     torso_floor: bool = False  # the torso's floor contact (only ever touches after a fall: physics.mjx.ants)
@@ -302,7 +309,9 @@ class AntAggregation(EpisodeTask):
             raise ValueError(f"target is (x, y), got {self.target!r}")
         if self.start_pose not in ("rest", "antbullet"):
             raise ValueError(f"unknown start_pose {self.start_pose!r} (known: rest, antbullet)")
-        least = ants_lib.min_spacing(self.start_pose)
+        if self.ant_model not in ants_lib.ANT_MODELS:
+            raise ValueError(f"unknown ant_model {self.ant_model!r} (known: {', '.join(ants_lib.ANT_MODELS)})")
+        least = ants_lib.min_spacing(self.start_pose, self.geometry)
         if self.spacing < least:
             raise ValueError(f"spacing {self.spacing} m: neighbours' feet would interlock at the start in the "
                              f"{self.start_pose} pose (>= {least:.2f})")
@@ -324,8 +333,13 @@ class AntAggregation(EpisodeTask):
         return self.control_dt / self.n_substeps
 
     @property
+    def geometry(self) -> ants_lib.AntGeometry:
+        """The ant model's numbers (``ant_model``)."""
+        return ants_lib.ANT_MODELS[self.ant_model]
+
+    @property
     def swarm(self) -> ants_lib.AntSwarmModel:
-        return ants_lib.build(self.spacing, self.physics_dt, ants_lib.AntGeometry(), self.max_ant_pairs,
+        return ants_lib.build(self.spacing, self.physics_dt, self.geometry, self.max_ant_pairs,
                               self.ant_contacts, self.n_agents, self.torso_floor)
 
     @property
