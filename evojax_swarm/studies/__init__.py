@@ -20,6 +20,7 @@ MODULES = (
     "homing",
     "khepera_aggregation",
     "khepera_group_size",
+    "khepera_noise_map",
     "khepera_noise_study",
     "khepera_obstacle_avoidance",
     "morphobots_calibration",
