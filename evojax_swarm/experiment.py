@@ -71,6 +71,7 @@ from evojax_swarm.config import DEFAULT_SCENARIO, ConfigError, apply_overrides
 from evojax_swarm.io import checkpoint, metrics as metrics_io, plots
 from evojax_swarm.io.pictures import draw_best
 from evojax_swarm.policies import POLICIES, Policy
+from evojax_swarm.registry import Registry
 from evojax_swarm.strategies import STRATEGIES
 from evojax_swarm.tasks import TASKS, post_evaluate
 from evojax_swarm.trainer import Trainer
@@ -215,7 +216,12 @@ def _named_section(raw: dict, section: str, registry: dict, required: bool) -> t
     name = values.pop("name", None)
     if name is None:
         raise ConfigError(f"missing key '{section}.name' (known: {', '.join(sorted(registry))})")
-    if not isinstance(name, str) or name not in registry:
+    if isinstance(registry, Registry):
+        try:
+            registry.lookup(name)
+        except LookupError as e:
+            raise ConfigError(f"'{section}.name': {e}") from None
+    elif not isinstance(name, str) or name not in registry:
         raise ConfigError(f"unknown {section} '{section}.name = {name!r}' (known: {', '.join(sorted(registry))})")
     return name, values
 

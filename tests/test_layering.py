@@ -31,7 +31,7 @@ LAYERS = (
     ("strategies",),
     ("policies",),
     ("physics",),
-    ("struct",),
+    ("struct", "registry"),
 )
 RANK = {part: len(LAYERS) - i for i, parts in enumerate(LAYERS) for part in parts}
 

@@ -28,6 +28,7 @@ import jax
 import jax.numpy as jnp
 
 from evojax_swarm import struct
+from evojax_swarm.registry import Registry
 
 Array = jax.Array
 
@@ -122,7 +123,8 @@ class Strategy:
         return self.pop_size
 
 
-STRATEGIES: dict[str, type[Strategy]] = {}
+#: our strategies by name, plus namespaces such as ``evosax:<algorithm>`` (resolved on demand)
+STRATEGIES: Registry = Registry("strategy")
 
 
 def register_strategy(name: str):
@@ -138,9 +140,9 @@ def register_strategy(name: str):
 
 def make_strategy(name: str, **structure: Any) -> Strategy:
     try:
-        cls = STRATEGIES[name]
-    except KeyError:
-        raise KeyError(f"unknown strategy {name!r} (known: {', '.join(sorted(STRATEGIES))})") from None
+        cls = STRATEGIES.lookup(name)
+    except LookupError as e:
+        raise KeyError(str(e)) from None
     return cls(**structure)
 
 

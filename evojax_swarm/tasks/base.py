@@ -34,6 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from evojax_swarm import struct
+from evojax_swarm.registry import Registry
 
 Array = jax.Array
 
@@ -102,7 +103,8 @@ def _traced_component_names(task: Evaluator) -> tuple[str, ...]:
 _cached_component_names = functools.lru_cache(maxsize=64)(_traced_component_names)
 
 
-TASKS: dict[str, Callable[..., Evaluator]] = {}
+#: our tasks by name, plus namespaces such as ``brax:<env>`` (resolved on demand)
+TASKS: Registry = Registry("task")
 
 
 def register_task(name: str):
@@ -119,9 +121,9 @@ def register_task(name: str):
 
 def make_task(name: str, **config: Any) -> Evaluator:
     try:
-        factory = TASKS[name]
-    except KeyError:
-        raise KeyError(f"unknown task {name!r} (known: {', '.join(sorted(TASKS))})") from None
+        factory = TASKS.lookup(name)
+    except LookupError as e:
+        raise KeyError(str(e)) from None
     return factory(**config)
 
 
