@@ -186,8 +186,13 @@ def load(name_or_path: str | None, profile: str | None = None, overrides: Iterab
     """
     path = resolve_path(name_or_path)
     raw = _resolve_chain(path)
+    # a run's resolved config.toml records the profile it was made with as a name, and holds
+    # no [profile.NAME] tables: it is kept as the record
+    applied = raw.pop("profile") if isinstance(raw.get("profile"), str) else None
     profiles = profiles_of(raw)
     raw.pop("profile", None)
+    if applied is not None:
+        raw["profile"] = applied
     raw.setdefault("name", path.stem)
     if profile is not None:
         if profile not in profiles:
@@ -203,6 +208,8 @@ def _parse_value(text: str) -> Any:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text  # a bare word is a string
+    except RecursionError:
+        raise ConfigError(f"--set value {text[:40]!r}...: nested deeper than Python can parse") from None
 
 
 def apply_overrides(raw: dict, overrides: list[str]) -> dict:
@@ -225,4 +232,5 @@ def apply_overrides(raw: dict, overrides: list[str]) -> dict:
                 raise ConfigError(f"--set {dotted}: '{where}' is a value, not a table")
             table = sub
         table[parts[-1]] = _parse_value(text)
+        _check_depth(raw, f"--set {dotted.strip()[:60]}")
     return raw

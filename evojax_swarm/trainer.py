@@ -31,6 +31,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from evojax_swarm import struct
+from evojax_swarm.ranges import Range
 from evojax_swarm.strategies.base import Strategy, sanitize_fitness
 from evojax_swarm.tasks.base import Evaluator
 
@@ -85,7 +86,14 @@ class Trainer:
       common_trials: every team sees the same trial keys within a generation
         (common random numbers); off by default.
       devices: devices to shard the population axis over (default: all visible).
+
+    The counters of :class:`TrainState` are int32: a run must keep ``generations *
+    max(evals_per_generation, n_teams * n_trials)`` below 2^31 (the scenario loader
+    refuses longer runs, :mod:`evojax_swarm.experiment`).
     """
+
+    #: allowed values of the scenario's ``[trainer]`` keys and ``chunk`` (:mod:`evojax_swarm.ranges`)
+    ranges = {"n_trials": Range(lo=1), "chunk": Range(lo=1)}
 
     def __init__(
         self,

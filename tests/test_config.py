@@ -89,3 +89,70 @@ def test_every_scenario_and_profile_loads_resolves_and_builds(name):
             assert experiment.build(experiment.apply_overrides(exp.config, [])).config == exp.config
         else:
             assert isinstance(raw.get("experiment"), dict), f"{name}: neither [task] nor [experiment]"
+
+
+# -- declared ranges (evojax_swarm.ranges) -------------------------------------------
+def _declaring():
+    from evojax_swarm import STRATEGIES, TASKS
+
+    import dataclasses
+
+    yield from ((f"strategy {n}", c, [c, c.Params]) for n, c in sorted(STRATEGIES.items())
+                if dataclasses.is_dataclass(c) and dataclasses.is_dataclass(c.Params))
+    yield from ((f"task {n}", c, [c]) for n, c in sorted(TASKS.items()) if dataclasses.is_dataclass(c))
+
+
+@pytest.mark.parametrize("label, owner, classes", list(_declaring()), ids=lambda x: x if isinstance(x, str) else "")
+def test_declared_ranges_name_real_fields_and_hold_the_defaults(label, owner, classes):
+    """A range or rule on a misspelt field would check nothing; every default must be allowed."""
+    import dataclasses
+
+    from evojax_swarm import ranges
+
+    fields = {f.name: f for cls in classes for f in dataclasses.fields(cls)}
+    declared = ranges.declared(owner)
+    assert set(declared) <= set(fields), (label, set(declared) - set(fields))
+    for rule in ranges.declared_rules(owner):
+        assert set(rule.keys) <= set(fields), (label, rule.text)
+    defaults = {n: f.default for n, f in fields.items() if f.default is not dataclasses.MISSING}
+    ranges.check(label, defaults, declared)  # raises RangeError on a default outside its range
+
+
+def test_range_checker_messages_name_key_value_and_range():
+    from evojax_swarm.ranges import Range, RangeError, Rule, check, check_rules
+
+    cases = [
+        ({"sigma": float("nan")}, {"sigma": Range(lo=0, lo_open=True)}, "'s.sigma' = nan: must be a finite number in (0, inf)"),
+        ({"rate": 1.5}, {"rate": Range(lo=0, hi=1)}, "'s.rate' = 1.5: must be a finite number in [0, 1]"),
+        ({"b1": 1.0}, {"b1": Range(lo=0, hi=1, hi_open=True)}, "[0, 1)"),
+        ({"x": float("inf")}, {}, "'s.x' = inf: must be a finite number"),
+        ({"x": 1e300}, {}, "finite"),  # finite in f64, inf in f32
+        ({"n": 2**40}, {}, "an integer in [-2147483648, 2147483647]"),
+        ({"n": 0}, {"n": Range(lo=1)}, "an integer in [1, 2147483647]"),
+        ({"t": [1.0, float("nan")]}, {}, "element nan"),
+    ]
+    for values, declared, needle in cases:
+        with pytest.raises(RangeError) as e:
+            check("s", values, declared)
+        assert needle in str(e.value) and "\n" not in str(e.value), str(e.value)
+    check("s", {"gate": float("inf")}, {"gate": Range(lo=1, finite=False)})  # inf allowed where declared
+    check("s", {"name": "x", "flag": True, "n": None}, {})  # not numbers: the type check's business
+    with pytest.raises(RangeError, match="'s.lo' = 2, 's.hi' = 1: must satisfy lo < hi"):
+        check_rules("s", {"lo": 2, "hi": 1}, [Rule(("lo", "hi"), lambda lo, hi: lo < hi, "lo < hi")])
+
+
+def test_a_new_strategy_is_checked_by_declaring():
+    """A subclass declares ranges and inherits its bases'; the checker is the shared one."""
+    import dataclasses
+
+    from evojax_swarm.ranges import Range, declared as declared_ranges
+    from evojax_swarm.strategies.pso import PSO
+
+    @dataclasses.dataclass(frozen=True)
+    class MyPSO(PSO):
+        ranges = {"inertia": Range(lo=0, hi=1)}
+
+    declared = declared_ranges(MyPSO)
+    assert declared["inertia"].hi == 1 and "v_max" in declared and "pop_size" in declared
+    with pytest.raises(ValueError, match="'strategy.inertia' = 1.5"):
+        MyPSO(dim=2).check_params(MyPSO(dim=2).default_params().__class__(inertia=1.5))

@@ -67,40 +67,84 @@ def _fsync_dir(directory: Path) -> None:
         os.close(fd)
 
 
+def _header(data, path) -> dict:
+    """The JSON header of an open checkpoint, checked for its fields' types."""
+    header = json.loads(bytes(data["__header__"]).decode("utf-8"))
+    if (not isinstance(header, dict) or not isinstance(header.get("treedef"), str)
+            or not isinstance(header.get("kinds"), list) or not isinstance(header.get("meta", {}), dict)):
+        raise CheckpointError(f"checkpoint {path}: malformed header")
+    for kind in header["kinds"]:
+        if not (isinstance(kind, list) and len(kind) == 2 and kind[0] in ("key", "array")
+                and (kind[1] is None or isinstance(kind[1], str))):
+            raise CheckpointError(f"checkpoint {path}: malformed header (leaf kind {kind!r})")
+    return header
+
+
 def read_meta(path: str | os.PathLike) -> dict:
     try:
-        with np.load(path) as data:
-            return json.loads(bytes(data["__header__"]).decode())["meta"]
+        with np.load(path, allow_pickle=False) as data:
+            return _header(data, path).get("meta", {})
+    except CheckpointError:
+        raise
     except Exception as e:  # a torn or foreign file
-        raise CheckpointError(f"unreadable checkpoint {path}: {e}") from None
+        raise CheckpointError(f"unreadable checkpoint {path}: {_reason(e)}") from None
+
+
+def _reason(e: Exception) -> str:
+    return str(e).splitlines()[0] if str(e) else type(e).__name__
+
+
+def _name(path_entries) -> str:
+    return jax.tree_util.keystr(path_entries).lstrip(".") or "the state"
 
 
 def load(path: str | os.PathLike, template: Any) -> tuple[Any, dict]:
-    """Load a checkpoint into the structure of ``template`` (e.g. ``trainer.init(key)``)."""
+    """Load a checkpoint into the structure of ``template`` (e.g. ``trainer.init(key)``,
+    or its ``jax.eval_shape``): tree structure, every leaf's shape and dtype and every
+    key's implementation are checked; :class:`CheckpointError` (one line, naming the
+    leaf) when anything differs. Nothing is written."""
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"checkpoint not found: {path}")
-    t_leaves, t_def = jax.tree.flatten(template)
+    t_leaves, t_def = jax.tree_util.tree_flatten_with_path(template)
     try:
-        with np.load(path) as data:
-            header = json.loads(bytes(data["__header__"]).decode())
-            stored = [data[f"leaf_{i}"] for i in range(len(header["kinds"]))]
+        with np.load(path, allow_pickle=False) as data:
+            header = _header(data, path)
+            stored = [np.asarray(data[f"leaf_{i}"]) for i in range(len(header["kinds"]))]
+    except CheckpointError:
+        raise
     except Exception as e:  # a torn or foreign file
-        raise CheckpointError(f"unreadable checkpoint {path}: {e}") from None
+        raise CheckpointError(f"unreadable checkpoint {path}: {_reason(e)}") from None
     if header["treedef"] != str(t_def) or len(stored) != len(t_leaves):
         raise CheckpointError(f"checkpoint {path} does not match this scenario's state structure")
     leaves = []
-    for (kind, impl), arr, ref in zip(header["kinds"], stored, t_leaves):
-        if kind == "key":
-            leaves.append(jax.random.wrap_key_data(arr, impl=impl))
+    for (kind, impl), arr, (where, ref) in zip(header["kinds"], stored, t_leaves):
+        name = _name(where)
+        shape, dtype = tuple(np.shape(ref)), ref.dtype
+        if jax.dtypes.issubdtype(dtype, jax.dtypes.prng_key):
+            if kind != "key":
+                raise CheckpointError(f"checkpoint {path}: {name} must be a PRNG key, holds a plain array")
+            try:
+                key = jax.random.wrap_key_data(arr, impl=impl)
+            except Exception as e:  # wrong key-data shape or dtype, an unknown implementation
+                raise CheckpointError(f"checkpoint {path}: {name}: not key data of {impl!r} "
+                                      f"({arr.shape}/{arr.dtype}): {_reason(e)}") from None  # fmt: skip
+            if key.dtype != dtype:
+                raise CheckpointError(f"checkpoint {path}: {name}: key implementation {impl!r} ({key.dtype}) "
+                                      f"!= expected {dtype}")  # fmt: skip
+            if key.shape != shape:
+                raise CheckpointError(f"checkpoint {path}: {name}: key shape {key.shape} != expected {shape}")
+            leaves.append(key)
         else:
-            if arr.shape != np.shape(ref) or arr.dtype != np.asarray(ref).dtype:
+            if kind != "array":
+                raise CheckpointError(f"checkpoint {path}: {name} must be a plain array, holds a PRNG key")
+            if arr.shape != shape or arr.dtype != np.dtype(dtype):
                 raise CheckpointError(
-                    f"checkpoint {path}: leaf shape/dtype {arr.shape}/{arr.dtype} "
-                    f"!= expected {np.shape(ref)}/{np.asarray(ref).dtype}"
+                    f"checkpoint {path}: {name}: shape/dtype {arr.shape}/{arr.dtype} "
+                    f"!= expected {shape}/{np.dtype(dtype)}"
                 )
             leaves.append(jax.numpy.asarray(arr))
-    return jax.tree.unflatten(t_def, leaves), header["meta"]
+    return jax.tree.unflatten(t_def, leaves), header.get("meta", {})
 
 
 def checkpoint_path(directory: str | os.PathLike, generation: int) -> Path:

@@ -17,6 +17,29 @@ Every strategy maximizes and implements::
 Noise-resistant variants put re-evaluations in the rows that ``ask`` returns; the
 caller does not know. Non-finite fitness is mapped to ``-inf`` by every ``tell``
 (:func:`sanitize_fitness`) and so never becomes a best.
+
+A generation with no finite fitness (every candidate NaN or infinite: a diverged
+simulation) carries no information, and every strategy follows one rule for it:
+the best-so-far is kept, and what the search has learnt is not moved by it. Per
+strategy:
+
+- OpenAI-ES: the centre and Adam's moments stay where they are (equal ``-inf``
+  scores would otherwise be ranked by row index and move the centre);
+- PSO: no personal or neighbourhood best changes (``-inf`` never beats a score);
+  the particles coast on their velocities, which the unchanged bests keep pulling;
+- noise-resistant PSO: the same, and the re-evaluation samples of the personal
+  bests are not counted (a ``-inf`` sample would wipe every mean);
+- GA: the parents are drawn among equals (by row), so the next generation is bred
+  from mutated copies of the first rows; the best-so-far is kept;
+- noise-resistant GA: the members and their re-evaluation records are kept (the
+  generation is not counted) and new offspring are bred from the same parents.
+
+``tests/test_strategies.py`` checks the rule for every registered strategy.
+
+Ranges: a strategy declares the allowed range of every structure field and tunable
+number in ``ranges`` (and cross-field rules in ``rules``), :mod:`evojax_swarm.ranges`;
+the scenario loader checks them before anything is built, and :meth:`check_params`
+checks a ``Params`` against them. A number without a declared range must be finite.
 """
 
 from __future__ import annotations
@@ -27,7 +50,8 @@ from typing import Any, ClassVar
 import jax
 import jax.numpy as jnp
 
-from evojax_swarm import struct
+from evojax_swarm import ranges as ranges_lib, struct
+from evojax_swarm.ranges import Range
 from evojax_swarm.registry import Registry
 
 Array = jax.Array
@@ -72,6 +96,10 @@ class Strategy:
     Params: ClassVar[type] = None  # a struct.dataclass of tunable numbers
     #: the strategy accepts ``neighbours: bool[pop, pop]`` in ``tell``
     uses_neighbours: ClassVar[bool] = False
+    #: allowed values of structure fields and Params fields (merged along the bases)
+    ranges: ClassVar[dict] = {"dim": Range(lo=1), "pop_size": Range(lo=1)}
+    #: cross-field rules (:class:`evojax_swarm.ranges.Rule`), on structure and Params fields
+    rules: ClassVar[tuple] = ()
 
     def __post_init__(self):
         if self.dim < 1:
@@ -106,7 +134,13 @@ class Strategy:
         return None
 
     def check_params(self, params: Any) -> None:
-        """Raise ValueError (one line, naming the field) for impossible tunable numbers."""
+        """Raise ValueError (one line, naming the field) for tunable numbers outside their
+        declared ``ranges`` or breaking a declared rule."""
+        values = {f.name: getattr(params, f.name) for f in struct.fields(params)}
+        values = {k: v.tolist() if hasattr(v, "tolist") else v for k, v in values.items()}  # stacked: each
+        ranges_lib.check("strategy", values, ranges_lib.declared(type(self)))
+        structure = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        ranges_lib.check_rules("strategy", {**structure, **values}, ranges_lib.declared_rules(type(self)))
 
     def center(self, state: Any) -> Array | None:
         """The search distribution's centre, f32[dim], for strategies that have one (else None)."""
@@ -116,6 +150,11 @@ class Strategy:
         """The state with its best-so-far forgotten (a run that switches fitness mid-way:
         a best scored under the first fitness must not outrank every later one)."""
         return struct.replace(state, best_fitness=jnp.full_like(state.best_fitness, -jnp.inf))
+
+    @property
+    def needs_neighbours(self) -> bool:
+        """Whether ``tell`` needs the task's ``neighbours`` (the task must provide them)."""
+        return False
 
     @property
     def evals_per_generation(self) -> int:

@@ -43,6 +43,7 @@ import jax
 import jax.numpy as jnp
 
 from evojax_swarm import struct
+from evojax_swarm.ranges import Range, Rule
 from evojax_swarm.strategies.base import Strategy, register_strategy, sanitize_fitness, update_best
 
 Array = jax.Array
@@ -191,6 +192,15 @@ class GeneticStrategy(Strategy):
     bit_mutation: str = "flip"
 
     Params = GAParams
+    ranges = {
+        "n_parents": Range(lo=1), "bits": Range(lo=1, hi=MAX_BITS), "lo": Range(), "hi": Range(),
+        "mutation_rate": Range(lo=0, hi=1), "sigma": Range(lo=0), "crossover_rate": Range(lo=0, hi=1),
+    }  # fmt: skip
+    rules = (
+        Rule(("lo", "hi"), lambda lo, hi: lo < hi, "lo < hi"),
+        Rule(("n_parents", "pop_size"), lambda n, pop: n <= pop, "n_parents <= pop_size"),
+        Rule(("pop_size", "n_parents"), lambda pop, n: pop % n == 0, "n_parents divides pop_size"),
+    )
 
     def __post_init__(self):
         super().__post_init__()
@@ -288,6 +298,9 @@ class GA(GeneticStrategy):
     """Generational (mu, lambda) truncation GA; ``elitism`` best parents survive unchanged."""
 
     elitism: int = 0
+
+    ranges = {"elitism": Range(lo=0)}
+    rules = (Rule(("elitism", "n_parents"), lambda e, n: e <= n, "elitism <= n_parents"),)
 
     def __post_init__(self):
         super().__post_init__()

@@ -120,21 +120,27 @@ class NoiseResistantGA(GeneticStrategy):
         pool_aggregate = aggregate_fitness(pool_sum, pool_min, pool_evaluations, self.aggregate)
 
         survivors = truncation_order(pool_aggregate)[:mu]
-        members = pool[survivors]
+        # A generation without one finite score is not counted (strategies.base): the members
+        # and their records stay (sorted best first already), and new offspring are bred.
+        informed = jnp.any(jnp.isfinite(fitness))
+        members = jnp.where(informed, pool[survivors], state.members)
+        fitness_sum = jnp.where(informed, pool_sum[survivors], state.fitness_sum)
+        fitness_min = jnp.where(informed, pool_min[survivors], state.fitness_min)
+        evaluations = jnp.where(informed, pool_evaluations[survivors], state.evaluations)
         # Survivors are sorted best first: the lambda best members are the first rows.
         offspring = self.breed(key, members[: self.n_parents], params)
 
         state = NoiseResistantGAState(
             members=members,
-            fitness_sum=pool_sum[survivors],
-            fitness_min=pool_min[survivors],
-            evaluations=pool_evaluations[survivors],
+            fitness_sum=fitness_sum,
+            fitness_min=fitness_min,
+            evaluations=evaluations,
             offspring=offspring,
             generation=state.generation + 1,
         )
         metrics = {
             **fitness_summary(fitness),
-            "best_fitness": pool_aggregate[survivors[0]],
+            "best_fitness": jnp.where(informed, pool_aggregate[survivors[0]], self.member_fitness(state)[0]),
             "best_evaluations": state.evaluations[0],
             "mean_evaluations": jnp.mean(state.evaluations.astype(jnp.float32)),
         }

@@ -135,6 +135,12 @@ class NoiseResistantPSO(PSO):
 
         agg, count = fold_reevaluation(state.pbest_fit, state.pbest_count, re_score)
         agg, count, pbest_pos, replaced = challenge_personal_best(agg, count, state.pbest_pos, positions, new_score)
+        # A generation without one finite score is not counted (strategies.base): the records stay.
+        informed = jnp.any(jnp.isfinite(fitness))
+        agg = jnp.where(informed, agg, state.pbest_fit)
+        count = jnp.where(informed, count, state.pbest_count)
+        pbest_pos = jnp.where(informed, pbest_pos, state.pbest_pos)
+        replaced = replaced & informed
 
         # The reported best is the most trusted record now, not the luckiest
         # sample ever seen: that is the point of the noise-resistant variant.

@@ -36,6 +36,7 @@ import jax.numpy as jnp
 import optax
 
 from evojax_swarm import struct
+from evojax_swarm.ranges import Range
 from evojax_swarm.strategies.base import Strategy, register_strategy, sanitize_fitness, update_best
 
 Array = jax.Array
@@ -107,6 +108,12 @@ class OpenAIES(Strategy):
     n_pairs: int | None = None
 
     Params: ClassVar[type] = OpenAIESParams
+    ranges = {
+        "pop_size": Range(lo=2), "n_pairs": Range(lo=1),
+        "sigma": Range(lo=0, lo_open=True), "learning_rate": Range(lo=0), "weight_decay": Range(lo=0),
+        "init_std": Range(lo=0), "adam_b1": Range(lo=0, hi=1, hi_open=True), "adam_b2": Range(lo=0, hi=1, hi_open=True),
+        "adam_eps": Range(lo=0, lo_open=True),
+    }  # fmt: skip
 
     def __post_init__(self):
         pop, pairs = self.pop_size, self.n_pairs
@@ -159,6 +166,10 @@ class OpenAIES(Strategy):
         gradient = gradient - params.weight_decay * state.center
         direction, opt_state = _adam(params).update(gradient, state.opt_state)
         center = state.center + params.learning_rate * direction
+        # No finite fitness, no information: equal -inf scores would be ranked by row index.
+        informed = jnp.any(jnp.isfinite(fitness))
+        center = jnp.where(informed, center, state.center)
+        opt_state = jax.tree.map(lambda new, old: jnp.where(informed, new, old), opt_state, state.opt_state)
         state = OpenAIESState(
             center=center,
             eps=state.eps,

@@ -53,6 +53,7 @@ import jax
 import jax.numpy as jnp
 
 from evojax_swarm import struct
+from evojax_swarm.ranges import Range, Rule
 from evojax_swarm.strategies.base import Strategy, register_strategy, sanitize_fitness, update_best
 
 Array = jax.Array
@@ -210,6 +211,11 @@ class PSO(Strategy):
 
     Params: ClassVar[type] = PSOParams
     uses_neighbours: ClassVar[bool] = True
+    ranges = {
+        "ring_k": Range(lo=1), "lo": Range(), "hi": Range(),
+        "inertia": Range(lo=0), "c_personal": Range(lo=0), "c_social": Range(lo=0), "v_max": Range(lo=0, lo_open=True),
+    }  # fmt: skip
+    rules = (Rule(("lo", "hi"), lambda lo, hi: lo < hi, "lo < hi"),)
 
     def __post_init__(self):
         super().__post_init__()
@@ -219,6 +225,10 @@ class PSO(Strategy):
             raise ValueError(f"ring_k must be >= 1, got {self.ring_k}")
         if not self.lo < self.hi:
             raise ValueError(f"need lo < hi, got lo={self.lo}, hi={self.hi}")
+
+    @property
+    def needs_neighbours(self) -> bool:
+        return self.topology == "given"
 
     def default_params(self) -> PSOParams:
         return PSOParams(v_max=0.5 * (self.hi - self.lo))

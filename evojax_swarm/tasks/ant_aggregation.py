@@ -153,6 +153,7 @@ from evojax_swarm.physics.mjx import ants as ants_lib
 from evojax_swarm.physics.mjx import stepping
 from evojax_swarm.tasks.rollout import EpisodeTask, rollout
 from evojax_swarm.tasks.base import register_task
+from evojax_swarm.ranges import Range
 
 Array = jax.Array
 
@@ -291,6 +292,25 @@ class AntAggregation(EpisodeTask):
     cholesky: str = "auto"
 
     default_policy = ("mlp", {"n_hidden": 50, "hidden_activation": "tanh", "output_activation": "linear"})
+
+    ranges = {
+        "n_agents": Range(lo=2, hi=5),
+        "spacing": Range(lo=0, lo_open=True),
+        "control_dt": Range(lo=0, lo_open=True),
+        "n_substeps": Range(lo=1),
+        "fall_height": Range(lo=0),
+        "joint_noise": Range(lo=0),
+        "obs_noise": Range(lo=0),
+        "action_noise": Range(lo=0),
+        "obs_clip": Range(lo=0, lo_open=True),
+        "target_distance": Range(lo=0),
+        "kernel_rate": Range(lo=0, lo_open=True),
+        "kernel_width": Range(lo=0, lo_open=True),
+        "gate_max": Range(lo=1, finite=False),
+        "max_ant_pairs": Range(lo=0),
+        "solver_iterations": Range(lo=1),
+        "ls_iterations": Range(lo=1),
+    }
 
     def __post_init__(self):
         if not 2 <= self.n_agents <= 5:

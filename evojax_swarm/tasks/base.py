@@ -57,6 +57,10 @@ class Evaluator:
     policy_fixes: ClassVar[tuple[str, ...]] = ()
     #: ``true_fitness(thetas) -> f32[n]``: the noise-free fitness, for noisy benchmark functions
     true_fitness: ClassVar[Callable[[Array], Array] | None] = None
+    #: allowed values of the task's fields (:class:`evojax_swarm.ranges.Range`, merged along the
+    #: bases; a number without one must be finite) and cross-field rules; checked at load time
+    ranges: ClassVar[dict] = {}
+    rules: ClassVar[tuple] = ()
 
     @property
     def episode_steps(self) -> int | None:
@@ -79,6 +83,11 @@ class Evaluator:
     @property
     def team_size(self) -> int:
         return 1
+
+    @property
+    def provides_neighbours(self) -> bool:
+        """Whether ``evaluate`` returns ``aux["neighbours"]`` (for PSO's "given" topology)."""
+        return False
 
     def evaluate(self, key: Array, thetas: Array) -> Evaluation:  # pragma: no cover - abstract
         raise NotImplementedError("abstract")

@@ -44,6 +44,7 @@ from evojax_swarm.physics.mjx import sensors, stepping
 from evojax_swarm.physics.mjx.sbot import SBotGeometry
 from evojax_swarm.tasks.rollout import EpisodeTask, rollout
 from evojax_swarm.tasks.base import register_task
+from evojax_swarm.ranges import Range, Rule
 
 Array = jax.Array
 
@@ -90,6 +91,29 @@ class CoordinatedMotion(EpisodeTask):
     cholesky: str = "auto"  # pure JAX on CPU (no LAPACK: cannot deadlock), library elsewhere
 
     default_policy = ("perceptron", {"activation": "sigmoid"})
+
+    ranges = {
+        "n_agents": Range(lo=1, hi=64),  # one MJX model holds every s-bot: its size grows with each
+        "pivot_range": Range(lo=0),
+        "inversion_angle": Range(lo=0, hi=180, lo_open=True, hi_open=True),
+        "rearm_margin": Range(lo=0, lo_open=True),
+        "control_dt": Range(lo=0, lo_open=True),
+        "physics_dt": Range(lo=0, lo_open=True),
+        "max_wheel_speed": Range(lo=0, lo_open=True),
+        "traction_max": Range(lo=0, lo_open=True),
+        "traction_noise": Range(lo=0),
+        "object_radius": Range(lo=0, lo_open=True),
+        "object_mass": Range(lo=0, lo_open=True),
+        "object_friction": Range(lo=0),
+        "link_gap": Range(lo=0, hi=1),  # metres between linked s-bots (0.02): beyond, positions overflow f32
+        "solver_iterations": Range(lo=1),
+        "ls_iterations": Range(lo=1),
+    }
+    rules = (
+        Rule(("rearm_margin", "inversion_angle"), lambda m, a: m < a, "rearm_margin < inversion_angle"),
+        Rule(("physics_dt", "control_dt"), lambda p, c: p <= c <= 10_000 * p,
+             "physics_dt <= control_dt <= 10000 physics_dt (integrator substeps per control step)"),
+    )
 
     def __post_init__(self):
         if self.formation not in formations_lib.FORMATIONS:

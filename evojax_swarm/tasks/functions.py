@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 
 from evojax_swarm.tasks.base import Evaluation, Evaluator, register_task
+from evojax_swarm.ranges import Range
 
 Array = jax.Array
 
@@ -44,6 +45,11 @@ class FunctionTask(Evaluator):
     noise_std: float = 0.0
 
     function: ClassVar = None
+
+    ranges = {
+        "dim": Range(lo=1),
+        "noise_std": Range(lo=0),
+    }
 
     def __post_init__(self):
         if self.dim < 1:

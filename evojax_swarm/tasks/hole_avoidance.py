@@ -138,6 +138,7 @@ from evojax_swarm import struct
 from evojax_swarm.physics.mjx import formations as formations_lib
 from evojax_swarm.physics.mjx import sensors, stepping, terrain
 from evojax_swarm.tasks.base import register_task
+from evojax_swarm.ranges import Range
 from evojax_swarm.tasks.coordinated_motion import CoordinatedMotion
 
 Array = jax.Array
@@ -239,6 +240,21 @@ class HoleAvoidance(CoordinatedMotion):
     obstacles: tuple[tuple[float, float, float], ...] = ()  # §4, Fig. 3c: cylinders (x, y, radius), m
     zone_rule: str = "centroid"  # who visits a zone: the swarm-bot's centroid, or any s-bot ("sbot")
     zones_full: int = 0  # zones worth F_x = 1 (F_x = min(1, visited / zones_full)); 0: all of them (25)
+
+    ranges = {
+        "e1_steps": Range(lo=1, hi=10**6),
+        "e2_steps": Range(lo=0, hi=10**6),
+        "arena_size": Range(lo=0, lo_open=True),
+        "hole_size": Range(lo=0, lo_open=True),
+        "hole_offset": Range(),
+        "zone_size": Range(lo=0, lo_open=True),
+        "ground_sensor_radius": Range(lo=0),
+        "ground_noise": Range(lo=0),
+        "drop": Range(lo=0, lo_open=True),
+        "ground_sensor_range": Range(lo=0, lo_open=True),
+        "fall_depth": Range(lo=0, lo_open=True),
+        "zones_full": Range(lo=0),
+    }
 
     def __post_init__(self):
         if self.e1_steps < 1 or self.e2_steps < 1:

@@ -65,6 +65,7 @@ from evojax_swarm.physics.active2d import diffdrive, raycast
 from evojax_swarm.physics.active2d.walls import Shapes, box, box_arena, circle, signed_distance, union
 from evojax_swarm.tasks.rollout import EpisodeTask, rollout
 from evojax_swarm.tasks.base import Evaluation, register_task
+from evojax_swarm.ranges import Range, Rule
 
 Array = jax.Array
 
@@ -175,6 +176,24 @@ class KheperaObstacleAvoidance(EpisodeTask):
     contacts: str = "dense"  # "dense" (all pairs) or "grid" (active2d cell grid)
 
     default_policy = ("perceptron", {"activation": "sigmoid"})
+
+    ranges = {
+        "arena_size": Range(lo=0, lo_open=True),
+        "control_dt": Range(lo=0, lo_open=True),
+        "substeps": Range(lo=1),
+        "max_wheel_speed": Range(lo=0, lo_open=True),
+        "ir_range": Range(lo=0, lo_open=True),
+        "ir_noise": Range(lo=0),
+        "wheel_noise": Range(lo=0),
+        "n_fixed": Range(lo=0),
+        "k_closest": Range(lo=1),
+        "comm_radius": Range(lo=0),
+    }
+    rules = (Rule(("n_fixed", "n_agents"), lambda f, n: f < n, "n_fixed < n_agents"),)
+
+    @property
+    def provides_neighbours(self) -> bool:
+        return self.neighbourhood != "none"
 
     def __post_init__(self):
         super().__post_init__()

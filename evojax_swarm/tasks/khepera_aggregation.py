@@ -59,6 +59,7 @@ import jax
 import jax.numpy as jnp
 
 from evojax_swarm.tasks.base import register_task
+from evojax_swarm.ranges import Range
 from evojax_swarm.tasks.khepera import N_IR, KheperaObstacleAvoidance, KheperaWorld
 
 Array = jax.Array
@@ -114,6 +115,11 @@ class KheperaAggregation(KheperaObstacleAvoidance):
     sense_range: float = 0.4  # m: range of the relative-position sensor (and of the fitness)
     com_noise: float = 0.05  # std of the CoM reading noise, in units of sense_range
     fitness: str = "individual"  # "individual" | "group"
+
+    ranges = {
+        "sense_range": Range(lo=0),
+        "com_noise": Range(lo=0),
+    }
 
     def __post_init__(self):
         super().__post_init__()

@@ -101,6 +101,7 @@ from evojax_swarm.physics.active2d import diffdrive, raycast
 from evojax_swarm.physics.active2d.walls import Shapes, box_arena, signed_distance
 from evojax_swarm.policies import POLICIES, Elman, Policy
 from evojax_swarm.tasks.base import register_task
+from evojax_swarm.ranges import Range
 from evojax_swarm.tasks.rollout import EpisodeTask
 
 Array = jax.Array
@@ -158,6 +159,22 @@ class KheperaHoming(EpisodeTask):
 
     policy_fixes = ("n_inputs", "n_outputs", "n_hidden")
     default_policy = ("elman", {"activation": "sigmoid"})
+
+    ranges = {
+        "battery_steps": Range(lo=1, hi=10**6),
+        "n_hidden": Range(lo=1),
+        "arena_width": Range(lo=0, lo_open=True),
+        "arena_height": Range(lo=0, lo_open=True),
+        "nest_radius": Range(lo=0, lo_open=True),
+        "light_scale": Range(lo=0, lo_open=True),
+        "control_dt": Range(lo=0, lo_open=True),
+        "substeps": Range(lo=1),
+        "max_wheel_speed": Range(lo=0, lo_open=True),
+        "ir_range": Range(lo=0, lo_open=True),
+        "ir_noise": Range(lo=0),
+        "light_noise": Range(lo=0),
+        "wheel_noise": Range(lo=0),
+    }
 
     def __post_init__(self):
         if self.n_agents != 1:

@@ -66,6 +66,7 @@ from evojax_swarm.physics import active2d as a
 from evojax_swarm.physics.active2d import constants as C
 from evojax_swarm.tasks.rollout import EpisodeTask, rollout
 from evojax_swarm.tasks.base import Evaluation, register_task
+from evojax_swarm.ranges import Range, Rule
 
 Array = jax.Array
 
@@ -410,6 +411,24 @@ class Phototaxis(EpisodeTask):
     sensor_noise: float = 0.0
 
     default_policy = ("perceptron", {"activation": "sigmoid"})
+
+    ranges = {
+        "arena_diameter": Range(lo=0, lo_open=True),
+        "spot_diameter": Range(lo=0),
+        "control_dt": Range(lo=0, lo_open=True),
+        "physics_dt": Range(lo=0, lo_open=True),
+        "k_rep": Range(lo=0),
+        "capacity": Range(lo=1),
+        "v0": Range(lo=0),
+        "rot_diffusion": Range(lo=0),
+        "tau_run": Range(lo=0, lo_open=True),
+        "tau_tumble": Range(lo=0, lo_open=True),
+        "pivot_reversal_rate": Range(lo=0),
+        "stopped_mobility": Range(lo=0, hi=1),
+        "sensor_noise": Range(lo=0),
+    }
+    rules = (Rule(("physics_dt", "control_dt"), lambda p, c: p <= c <= 10_000 * p,
+             "physics_dt <= control_dt <= 10000 physics_dt (integrator substeps per control step)"),)
 
     def __post_init__(self):
         kappa_of(self.design)

@@ -35,6 +35,7 @@ import jax
 import jax.numpy as jnp
 
 from evojax_swarm.policies import Policy, make_policy
+from evojax_swarm.ranges import Range
 from evojax_swarm.tasks.base import Evaluation, Evaluator
 
 Array = jax.Array
@@ -55,6 +56,12 @@ class EpisodeTask(Evaluator):
     policy_fixes = ("n_inputs", "n_outputs")
     #: default policy when the scenario names none: (name, kwargs)
     default_policy = ("perceptron", {})
+
+    #: at most 2^20 robots and 10^6 control steps an episode: beyond is a typo, not a study
+    ranges = {
+        "n_agents": Range(lo=1, hi=2**20),
+        "n_steps": Range(lo=1, hi=10**6),
+    }
 
     def __post_init__(self):
         if self.n_agents < 1:
