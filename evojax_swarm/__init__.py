@@ -7,6 +7,7 @@
     state, history = trainer.run(trainer.init(jax.random.key(0)), 100)
 """
 
+from evojax_swarm.physics import mjx as _mjx  # noqa: F401  (first: it silences mujoco-mjx's two warp lines)
 from evojax_swarm.policies import POLICIES, make_policy
 from evojax_swarm.strategies import STRATEGIES, Strategy, make_strategy, register_strategy
 from evojax_swarm.tasks import TASKS, Evaluation, Evaluator, make_task, register_task

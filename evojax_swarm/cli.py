@@ -1,8 +1,11 @@
 """The ``evojax-swarm`` command.
 
     evojax-swarm run [SCENARIO] [--profile P] [--set key=value ...] [--out DIR] [--resume RUN_DIR|CHECKPOINT]
+                     [--log tensorboard]
     evojax-swarm eval RUN_DIR [--trials 100] [--seed S] [--batch B] [--set key=value ...]
     evojax-swarm reproduce --list | --table | NAME [--profile P] [--out DIR] [--resume DIR] [--set key=value ...]
+    evojax-swarm sweep SCENARIO --grid strategy.KEY=V1,V2,... [--grid ...] [--seeds S] [--profile P]
+                       [--set key=value ...] [--out DIR] [--log tensorboard]
     evojax-swarm list
 
 A scenario is a path to a TOML file or the name of one in ``scenarios/``; with no
@@ -28,10 +31,40 @@ class _Exit(Exception):
 
 
 def _fmt(x) -> str:
+    """A number for the console: counts in full (10000, not 1e+04), other numbers to 4 digits."""
+    if isinstance(x, bool) or x is None:
+        return str(x)
     try:
-        return f"{float(x):.4g}"
+        value = float(x)
     except (TypeError, ValueError):
         return str(x)
+    if value.is_integer() and abs(value) < 1e15:
+        return str(int(value))
+    return f"{value:.4g}"
+
+
+def _check_out(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise _Exit(f"--out {out}: a file is there; give a directory")
+
+
+def _sinks(args, out: Path | None) -> list:
+    """The trackers of ``--log`` writing under ``out`` (None: only check they can be made)."""
+    from evojax_swarm.io import sinks
+
+    try:
+        if out is None:
+            sinks.check_sinks(args.log or ())
+            return []
+        return sinks.make_sinks(args.log or (), out)
+    except sinks.SinkError as e:
+        raise _Exit(str(e)) from None
+
+
+def _written(out: Path) -> str:
+    """What the run directory holds, for the console's last line."""
+    names = sorted(p.name + ("/" if p.is_dir() else "") for p in out.iterdir() if not p.name.endswith(".tmp"))
+    return f"wrote {out}/: {', '.join(names)}"
 
 
 def _cmd_run(args) -> int:
@@ -43,13 +76,16 @@ def _cmd_run(args) -> int:
     resume_ckpt = None
     if args.resume is not None:
         target = Path(args.resume)
-        if target.is_file():
-            resume_ckpt, run_dir = target, target.parent.parent
-        elif target.is_dir():
-            run_dir = target
+        if target.is_file() and target.suffix == ".npz":  # RUN/checkpoints/gen_N.npz (or a copy beside a config)
+            resume_ckpt = target
+            run_dir = target.parent.parent if target.parent.name == "checkpoints" else target.parent
+        elif target.is_dir() or (target.is_file() and target.name in ("config.toml", "config.json")):
+            run_dir = target if target.is_dir() else target.parent  # RUN or RUN/config.toml
             resume_ckpt = checkpoint.latest(run_dir / "checkpoints")
             if resume_ckpt is None:
-                raise _Exit(f"--resume {target}: no checkpoint in {target / 'checkpoints'}")
+                raise _Exit(f"--resume {target}: no checkpoint in {run_dir / 'checkpoints'}")
+        elif target.is_file():
+            raise _Exit(f"--resume {target}: give a run directory, its config.toml or a checkpoint (.npz)")
         else:
             raise _Exit(f"--resume {target}: no such run directory or checkpoint")
         if args.scenario is not None:
@@ -69,6 +105,10 @@ def _cmd_run(args) -> int:
     if out is None:
         stamp = time.strftime("%Y%m%d-%H%M%S")
         out = Path(args.out) if args.out else Path("runs") / f"{exp.config['name']}-{stamp}"
+    _check_out(out)
+    _sinks(args, None)  # a missing tracker package fails here, before anything runs
+    if resume_ckpt is not None:  # a corrupt checkpoint or log: one line, before anything is printed or copied
+        experiment.check_resume(exp, resume_ckpt, run_dir)
     if resume_ckpt is not None and out != run_dir:
         # resuming into another directory: carry the config and the log over first
         out.mkdir(parents=True, exist_ok=True)
@@ -98,19 +138,27 @@ def _cmd_run(args) -> int:
             f"evals/s {_fmt(last['evals_per_s'])}"
         )
 
+    from evojax_swarm.io import sinks as sinks_lib
+    from evojax_swarm.physics import mjx as mjx_physics
+
+    trackers = _sinks(args, out)
+    mjx_physics.set_mujoco_log(out / "mujoco_log.txt")  # C MuJoCo's warnings, if any (instabilities)
     try:
-        summary = experiment.run(exp, out, resume_from=resume_ckpt, progress=progress)
+        summary = experiment.run(exp, out, resume_from=resume_ckpt, progress=progress, sinks=trackers)
     finally:
         bar.close()
+        sinks_lib.close_sinks(trackers)
+        mjx_physics.set_mujoco_log(None)
     if summary["stopped_by"]:
         print(f"stopped by the {summary['stopped_by']} after {summary['generations']} generations; "
               f"`evojax-swarm run --resume {out}` goes on", file=sys.stderr)
     line = ", ".join(f"{k} {_fmt(v)}" for k, v in summary.items()
                      if k not in ("scenario", "pictures", "stopped_by", "complete", "generations_planned"))
     print(f"{summary['scenario']}: {line}")
-    print(f"wrote {out}/ (config.toml, metrics.jsonl, checkpoints/, best_genome.npy, fitness.png)")
-    for picture in summary.get("pictures", []):
-        print(f"wrote {picture}")
+    if summary.get("pictures"):
+        print("pictures: the best genome in one new trial (its fitness there is on the picture; "
+              "best_fitness above is the evolution's estimate)")
+    print(_written(out))
     return 0
 
 
@@ -134,9 +182,19 @@ def _cmd_eval(args) -> int:
     raw = experiment.apply_overrides(experiment.load_scenario(str(config)), args.set or [])
     exp = experiment.build(raw)
     try:
-        theta = np.load(genome)
-    except (OSError, ValueError) as e:
-        raise _Exit(f"eval {run_dir}: cannot read {genome}: {e}") from None
+        theta = np.load(genome, allow_pickle=False)
+    except Exception as e:  # torn, empty, pickled or foreign: numpy raises several kinds
+        reason = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise _Exit(f"eval {run_dir}: cannot read {genome}: {reason}") from None
+    dim, n_rep = exp.task.dim, exp.replications
+    shapes = [(dim,)] if n_rep == 1 else [(n_rep, dim)]
+    if not isinstance(theta, np.ndarray) or theta.dtype != np.float32 or theta.shape not in shapes:
+        got = f"{theta.dtype}{list(theta.shape)}" if isinstance(theta, np.ndarray) else type(theta).__name__
+        want = " or ".join(f"float32{list(s)}" for s in shapes)
+        raise _Exit(f"eval {run_dir}: {genome} holds {got}, the task's genome is {want}")
+    if not np.all(np.isfinite(theta)):
+        raise _Exit(f"eval {run_dir}: {genome} holds non-finite numbers (NaN or inf)")
+    experiment.check_post_memory(exp, args.trials, args.batch)
     import jax
 
     from evojax_swarm.io import xla_cache
@@ -153,19 +211,53 @@ def _cmd_eval(args) -> int:
         raise _Exit(f"eval {run_dir}: {genome}: {e}") from None
     fitness, components = jax.device_get(result)
     wall = time.perf_counter() - t0
+    # one genome: f32[trials]; a run with R replications: its R best genomes, f32[R, trials]
+    per_rep = np.atleast_2d(fitness)
+    comps = {k: np.atleast_2d(v) for k, v in components.items()}
     with open(run_dir / "eval.jsonl", "w") as f:
-        for i in range(args.trials):
-            row = {"trial": i, "fitness": float(fitness[i]), **{k: float(v[i]) for k, v in components.items()}}
-            f.write(json.dumps(row) + "\n")
+        for r in range(per_rep.shape[0]):
+            for i in range(args.trials):
+                row = {"trial": i, "fitness": float(per_rep[r, i]), **{k: float(v[r, i]) for k, v in comps.items()}}
+                f.write(json.dumps({"replication": r, **row} if n_rep > 1 else row) + "\n")
     table = markdown_table(["quantity", "mean", "std", "min", "max"],
                            [[k, float(np.mean(v)), float(np.std(v)), float(np.min(v)), float(np.max(v))]
                             for k, v in {"fitness": fitness, **components}.items()])  # fmt: skip
-    note = (f"{exp.config['name']}: best genome of {run_dir} over {args.trials} fresh trials (seed {seed}), "
+    whose = "best genome" if n_rep == 1 else f"{n_rep} replications' best genomes (pooled)"
+    note = (f"{exp.config['name']}: {whose} of {run_dir} over {args.trials} fresh trials (seed {seed}), "
             f"{wall:.1f} s with compilation on {device_label()}.")  # fmt: skip
     (run_dir / "eval.md").write_text(table + "\n\n" + note + "\n")
     print(table)
     print(note)
     print(f"wrote {run_dir / 'eval.jsonl'} and {run_dir / 'eval.md'}")
+    return 0
+
+
+def _cmd_sweep(args) -> int:
+    """A grid of the strategy's tunable numbers x seeds in one compiled call; a run directory per cell."""
+    from evojax_swarm import experiment, sweep
+    from evojax_swarm.io import xla_cache
+
+    raw = experiment.load_scenario(args.scenario, profile=args.profile)
+    raw = experiment.apply_overrides(raw, args.set or [])
+    sw = sweep.prepare(raw, sweep.parse_grid(args.grid or []), args.seeds)
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    out = Path(args.out) if args.out else Path("runs") / f"sweep-{sw.name}-{stamp}"
+    _check_out(out)
+    _sinks(args, None)  # a missing tracker package fails here, before anything runs
+    xla_cache.enable()
+    from tqdm import tqdm
+
+    print(f"sweep directory: {out} ({len(sw.cells)} cells x {sw.seeds} seeds in one compiled call)", file=sys.stderr)
+    bar = tqdm(total=sw.experiments[0].config["generations"], unit="gen", dynamic_ncols=True, file=sys.stderr,
+               disable=args.quiet, desc=f"sweep {sw.name}")  # fmt: skip
+    try:
+        record = sweep.run_sweep(sw, out, progress=lambda n, done: bar.update(n),
+                                 sinks_for=lambda cell_dir: _sinks(args, cell_dir))  # fmt: skip
+    finally:
+        bar.close()
+    print((out / "sweep.md").read_text().rstrip())
+    print(f"wrote {out}/: sweep.md, sweep.jsonl, sweep.png, sweep.json, timing.jsonl and {record['cells']} cell "
+          f"run directories ({record['cell_dirs'][0]}/, ...)")  # fmt: skip
     return 0
 
 
@@ -254,6 +346,7 @@ def _cmd_reproduce(args) -> int:
     else:
         stamp = time.strftime("%Y%m%d-%H%M%S")
         out = Path(args.out) if args.out else Path("runs") / f"reproduce-{study.name}-{args.profile}-{stamp}"
+        _check_out(out)
     print(f"study {study.name} (profile {args.profile}) -> {out}", file=sys.stderr)
 
     def progress(message: str) -> None:
@@ -287,6 +380,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--out", help="run directory (default runs/<name>-<time>)")
     r.add_argument("--resume", metavar="RUN_DIR|CHECKPOINT", help="continue a run from its latest (or the given) checkpoint")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--log", action="append", choices=["tensorboard"], help="also log the metrics to a tracker "
+                   "(RUN_DIR/tensorboard/; needs the [tensorboard] extra)")  # fmt: skip
     r.set_defaults(func=_cmd_run)
     e = sub.add_parser("eval", help="post-evaluate a run's best genome over fresh trials")
     e.add_argument("run_dir", help="a run directory written by `run`")
@@ -310,6 +405,17 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key of every scenario the study runs")
     rp.add_argument("--quiet", action="store_true", help="no progress lines")
     rp.set_defaults(func=_cmd_reproduce)
+    sw = sub.add_parser("sweep", help="a grid of the strategy's tunable numbers x seeds in one compiled call")
+    sw.add_argument("scenario", help="scenario file or name in scenarios/")
+    sw.add_argument("--grid", action="append", metavar="strategy.KEY=V1,V2,...", required=True,
+                    help="values of a tunable number of the strategy; several --grid make their product")
+    sw.add_argument("--seeds", type=int, default=1, help="seeds (replications) per cell (default 1)")
+    sw.add_argument("--profile", help="a named profile of the scenario, e.g. quick")
+    sw.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key for every cell")
+    sw.add_argument("--out", help="sweep directory (default runs/sweep-<name>-<time>)")
+    sw.add_argument("--log", action="append", choices=["tensorboard"], help="also log every cell to a tracker")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw.set_defaults(func=_cmd_sweep)
     ls = sub.add_parser("list", help="list scenarios, tasks, strategies and policies")
     ls.set_defaults(func=_cmd_list)
     return p

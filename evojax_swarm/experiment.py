@@ -36,6 +36,13 @@ data only::
 
 Every key is checked: an unknown key, a wrong type, an impossible value or a
 missing file raises :class:`ConfigError` with a one-line message naming the key.
+Values are checked against the ranges their owners declare (:mod:`evojax_swarm.ranges`:
+the strategy, task, policy and trainer classes; the run settings below in
+``TOP_RANGES`` and ``POST_RANGES``), before anything is built. Then the sizes:
+the generation counters are int32, so ``generations`` times the evaluations (or
+episodes) of one generation must stay below 2^31; and the memory the run needs is
+estimated (:func:`estimate_memory`) and compared with the device's before anything
+compiles. Building never compiles.
 
 The run directory (one format for every run, study and benchmark)::
 
@@ -54,26 +61,29 @@ The run directory (one format for every run, study and benchmark)::
 from __future__ import annotations
 
 import dataclasses
+import functools
 import inspect
 import json
 import math
 import time
 import typing
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from evojax_swarm import config as config_lib
+from evojax_swarm import config as config_lib, ranges as ranges_lib
 from evojax_swarm.config import DEFAULT_SCENARIO, ConfigError, apply_overrides
 from evojax_swarm.io import checkpoint, metrics as metrics_io, plots
 from evojax_swarm.io.pictures import draw_best
 from evojax_swarm.policies import POLICIES, Policy
+from evojax_swarm.ranges import INT32_MAX, Range, RangeError
 from evojax_swarm.registry import Registry
 from evojax_swarm.strategies import STRATEGIES
 from evojax_swarm.tasks import TASKS, post_evaluate
+from evojax_swarm.tasks.rollout import EpisodeTask
 from evojax_swarm.trainer import Trainer
 
 __all__ = [
@@ -103,6 +113,12 @@ SECTIONS = ("task", "policy", "strategy", "trainer", "post")
 TRAINER_KEYS = {"n_trials": int, "aggregate": str, "common_trials": bool}
 POST_KEYS = {"episodes": int, "genome": str, "seed": int, "batch": int}
 POST_GENOMES = ("best", "last", "center")
+SEED_RANGE = Range(lo=0, hi=2**63 - 1)  # jax.random.key takes a signed 64-bit seed
+TOP_RANGES = {
+    "seed": SEED_RANGE, "generations": Range(lo=1), "chunk": Range(lo=1), "checkpoint_every": Range(lo=0),
+    "replications": Range(lo=1), "budget_s": Range(lo=0), "budget_eval_steps": Range(lo=0),
+}  # fmt: skip
+POST_RANGES = {"episodes": Range(lo=0), "batch": Range(lo=1), "seed": SEED_RANGE}
 
 
 def load_scenario(name_or_path: str | None, profile: str | None = None, overrides=()) -> dict:
@@ -173,8 +189,25 @@ def _check_keys(section: str, values: dict, accepted: dict[str, Any]) -> dict:
 def _construct(section: str, target: Callable, kwargs: dict) -> Any:
     try:
         return target(**kwargs)
-    except (ValueError, TypeError) as e:
+    except (ValueError, TypeError, ArithmeticError) as e:
         raise ConfigError(f"[{section}] {e}") from None
+
+
+def _check_ranges(section: str, owner: Any, values: dict) -> None:
+    """``values`` (as given) inside the ranges ``owner`` declares; a number without one must be finite."""
+    try:
+        ranges_lib.check(section, values, ranges_lib.declared(owner))
+    except RangeError as e:
+        raise ConfigError(str(e)) from None
+
+
+def _check_rules(section: str, owner: Any, obj: Any, extra: dict | None = None) -> None:
+    """``owner``'s cross-field rules on the built ``obj``'s fields (given and defaults)."""
+    values = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)} if dataclasses.is_dataclass(obj) else {}
+    try:
+        ranges_lib.check_rules(section, {**values, **(extra or {})}, ranges_lib.declared_rules(owner))
+    except RangeError as e:
+        raise ConfigError(str(e)) from None
 
 
 # -- building --------------------------------------------------------------------
@@ -238,12 +271,10 @@ def _top_level(raw: dict) -> dict:
     cfg = {"seed": 0, "generations": 100, "chunk": 10, "checkpoint_every": 0, "replications": 1,
            "budget_s": 0.0, "budget_eval_steps": 0.0, **top}  # fmt: skip
     cfg.setdefault("name", "scenario")
-    for key in ("generations", "chunk", "replications"):
-        if cfg[key] < 1:
-            raise ConfigError(f"'{key}' must be >= 1, got {cfg[key]}")
-    for key in ("checkpoint_every", "budget_s", "budget_eval_steps"):
-        if not cfg[key] >= 0 or not math.isfinite(cfg[key]):  # NaN fails >= 0
-            raise ConfigError(f"'{key}' must be a finite number >= 0, got {cfg[key]}")
+    try:
+        ranges_lib.check("", cfg, TOP_RANGES)
+    except RangeError as e:
+        raise ConfigError(str(e)) from None
     if cfg["checkpoint_every"] == 0:
         cfg["checkpoint_every"] = cfg["chunk"]
     if cfg["checkpoint_every"] % cfg["chunk"]:
@@ -258,10 +289,10 @@ def _post_section(raw: dict, strategy, team_size: int) -> dict:
     if not isinstance(vals, dict):
         raise ConfigError("'post' must be a table [post]")
     post = {"episodes": 0, "genome": "best", **_check_keys("post", vals, POST_KEYS)}
-    if post["episodes"] < 0:
-        raise ConfigError(f"'post.episodes' must be >= 0, got {post['episodes']}")
-    if post.get("batch", 1) < 1:
-        raise ConfigError(f"'post.batch' must be >= 1, got {post['batch']}")
+    try:
+        ranges_lib.check("post", post, POST_RANGES)
+    except RangeError as e:
+        raise ConfigError(str(e)) from None
     if post["episodes"] and team_size != 1:
         raise ConfigError(f"'post.episodes': the post-evaluation scores single genomes cloned on every robot; "
                           f"this task's teams have {team_size} members (set post.episodes = 0)")  # fmt: skip
@@ -301,6 +332,7 @@ def build(raw: dict, devices=None) -> Experiment:
         last = until
     if stages:
         exp.config["stages"] = [dict(st) for st in stages]
+    _check_sizes(exp)
     return exp
 
 
@@ -319,11 +351,14 @@ def _build_one(raw: dict, devices=None) -> Experiment:
         # a task may fix the policy's input/output sizes itself
         fixed = tuple(task_factory.policy_fixes)
         pvals = _check_keys("policy", policy_vals, _accepted(POLICIES[policy_name], exclude=fixed))
+        _check_ranges("policy", POLICIES[policy_name], pvals)
         policy = (policy_name, pvals)
     task_vals = _check_keys("task", task_vals, {k: v for k, v in task_accepts.items() if k != "policy"})
+    _check_ranges("task", task_factory, task_vals)
     if policy is not None:
         task_vals["policy"] = policy
     task = _construct("task", task_factory, task_vals)
+    _check_rules("task", task_factory, task)
 
     strat_name, strat_vals = _named_section(raw, "strategy", STRATEGIES, required=True)
     cls = STRATEGIES[strat_name]
@@ -335,6 +370,7 @@ def _build_one(raw: dict, devices=None) -> Experiment:
     if "dim" in strat_vals:
         raise ConfigError("'strategy.dim' is set by the task (its genome length); remove it")
     vals = _check_keys("strategy", strat_vals, {**structure, **params})
+    _check_ranges("strategy", cls, vals)
     strategy = _construct("strategy", cls, {"dim": task.dim, **{k: v for k, v in vals.items() if k in structure}})
     sparams = _construct("strategy", cls.Params, {k: v for k, v in vals.items() if k in params})
     try:
@@ -342,16 +378,23 @@ def _build_one(raw: dict, devices=None) -> Experiment:
     except ValueError as e:
         raise ConfigError(f"[strategy] {e}") from None
 
+    if strategy.needs_neighbours and not task.provides_neighbours:
+        raise ConfigError(f"'strategy.topology' = {getattr(strategy, 'topology', '?')!r} needs neighbourhoods from the "
+                          f"task; task {task_name!r} supplies none (khepera tasks do with task.neighbourhood = "
+                          f"\"closest\" or \"radius\")")  # fmt: skip
+
     tvals = raw.get("trainer", {})
     if not isinstance(tvals, dict):
         raise ConfigError("'trainer' must be a table [trainer]")
     tvals = _check_keys("trainer", tvals, TRAINER_KEYS)
+    _check_ranges("trainer", Trainer, tvals)
     try:
         trainer = Trainer(strategy, task, params=sparams, chunk=cfg["chunk"], devices=devices, **tvals)
     except ValueError as e:
         raise ConfigError(f"[trainer] {e}") from None
     post = _post_section(raw, strategy, task.team_size)
-    if cfg["budget_eval_steps"] and _steps_per_generation_known(trainer) is None:
+    # fixed-length episodes first: knowing of a "steps" component traces an episode (seconds for MJX)
+    if cfg["budget_eval_steps"] and task.episode_steps is None and _steps_per_generation_known(trainer) is None:
         raise ConfigError(f"'budget_eval_steps': task {task_name!r} counts no evaluation steps")
 
     resolved = dict(cfg)
@@ -382,6 +425,100 @@ def _public_fields(obj: Any, exclude: tuple[str, ...] = ()) -> dict:
         if isinstance(v, (int, float, str, bool, list)) or v is None:
             out[f.name] = v
     return out
+
+
+def _world_bytes(task: Any) -> int:
+    """Bytes of one episode's world (its ``reset`` traced for shapes only; 0 for tasks without one)."""
+    if not isinstance(task, EpisodeTask):
+        return 0
+    try:
+        return _cached_world_bytes(task)
+    except TypeError:  # a task with unhashable fields
+        return _traced_world_bytes(task)
+
+
+def _traced_world_bytes(task: Any) -> int:
+    shapes = jax.eval_shape(lambda: task.reset(jax.random.key(0)))  # traced: the key too, nothing compiles
+    return sum(math.prod(x.shape) * np.dtype(x.dtype).itemsize for x in jax.tree.leaves(shapes)
+               if not jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key))  # fmt: skip
+
+
+#: tasks are frozen: one trace of ``reset`` per task (an MJX reset traces for most of a second)
+_cached_world_bytes = functools.lru_cache(maxsize=64)(_traced_world_bytes)
+
+
+def estimate_memory(exp: Experiment) -> dict[str, int]:
+    """A rough estimate of the memory one compiled chunk of ``exp`` needs, in bytes.
+
+    ``bytes ~ R * max(6*4*rows*dim + 3*E*(world + 4*dim) + 4*64*chunk, 3*P*(world + 4*dim))``
+    with R replications, ``rows`` candidates per generation, ``E = teams * trials``
+    episodes live together (vmapped), ``world`` the bytes of one episode's state (its
+    ``reset``'s shapes), ``P`` the post-evaluation's live episodes (``post.batch`` or
+    ``post.episodes``): six f32 copies of the population (genomes, decoded, and the
+    strategy's state: positions, velocities, personal bests or Adam's moments), three
+    copies of every live world and its genome (a step's input, its output and XLA's
+    temporaries), and the chunk's history (about 64 f32 metrics per generation). It
+    leaves out what a step allocates beyond its world (MJX's contact and constraint
+    arrays, dense pair distances), so it is a lower estimate: a run it refuses cannot
+    fit; one it accepts may still not. Also returned: the largest element count of one
+    array (XLA indexes in int32).
+    """
+    trainer = exp.trainer
+    rows, dim, episodes = exp.strategy.evals_per_generation, exp.strategy.dim, trainer.n_teams * trainer.n_trials
+    world = max([_world_bytes(exp.task)] + [_world_bytes(st.task) for _, st in exp.stages])
+    post = exp.config["post"]
+    post_live = min(post.get("batch") or post["episodes"], post["episodes"])
+    train = 24 * rows * dim + 3 * episodes * (world + 4 * dim) + 256 * exp.config["chunk"]
+    per_rep = max(train, 3 * post_live * (world + 4 * dim))
+    largest = max(rows * dim, max(episodes, post_live) * max(world // 4, dim), 64 * exp.config["chunk"])
+    return {"bytes": exp.replications * per_rep, "largest_array": exp.replications * largest}
+
+
+def check_post_memory(exp: Experiment, episodes: int, batch: int | None) -> None:
+    """A post-evaluation of ``episodes`` (``batch`` at a time) that cannot fit: one line, before compiling."""
+    live = min(batch or episodes, episodes) * exp.replications
+    need = 3 * live * (_world_bytes(exp.task) + 4 * exp.task.dim)
+    have, what = device_memory()
+    if live * max(_world_bytes(exp.task) // 4, exp.task.dim) > INT32_MAX or (have is not None and need > have):
+        raise ConfigError(f"{episodes:,} episodes ({live:,} at once) need about {need / 2**30:,.1f} GiB, more than "
+                          f"the {(have or 0) / 2**30:,.1f} GiB of {what}; give a smaller --batch")  # fmt: skip
+
+
+def device_memory() -> tuple[int | None, str]:
+    """Memory of the first device (its ``bytes_limit``), or the host's RAM on a CPU."""
+    device = jax.devices()[0]
+    stats = None
+    try:
+        stats = device.memory_stats()
+    except Exception:  # a backend without memory statistics
+        pass
+    if stats and stats.get("bytes_limit"):
+        return int(stats["bytes_limit"]), f"{device.device_kind} memory"
+    try:
+        import os
+
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"), "host RAM"
+    except (ValueError, OSError, AttributeError):
+        return None, "unknown"
+
+
+def _check_sizes(exp: Experiment) -> None:
+    """Counters that cannot overflow, and a run that fits the device: before anything compiles."""
+    cfg = exp.config
+    need = estimate_memory(exp)
+    if need["largest_array"] > INT32_MAX:
+        raise ConfigError(f"the run's sizes make an array of {need['largest_array']:,} elements, beyond XLA's int32 "
+                          f"indexing (population, dimension, trials, agents: reduce them)")  # fmt: skip
+    have, what = device_memory()
+    devices = len(exp.trainer.mesh.devices.flat) if exp.trainer.mesh is not None else 1
+    if have is not None and need["bytes"] / devices > have:
+        raise ConfigError(f"the run needs about {need['bytes'] / 2**30:,.1f} GiB (estimated from population, "
+                          f"trials, agents and state sizes), more than the {have / 2**30:,.1f} GiB of {what}")  # fmt: skip
+    per_generation = max(exp.strategy.evals_per_generation, exp.trainer.n_teams * exp.trainer.n_trials)
+    limit = INT32_MAX // per_generation
+    if cfg["generations"] > limit:
+        raise ConfigError(f"'generations' = {cfg['generations']}: must be an integer in [1, {limit}] (the int32 "
+                          f"evaluation counters count {per_generation} per generation)")  # fmt: skip
 
 
 def _steps_per_generation_known(trainer: Trainer) -> str | None:
@@ -475,6 +612,7 @@ def run(
     progress: Callable[[dict], None] | None = None,
     post_only: bool = False,
     draw: bool = True,
+    sinks: Sequence = (),
 ) -> dict:
     """Run (or resume) an experiment into ``out_dir``; returns the summary dict.
 
@@ -485,29 +623,29 @@ def run(
     the same strategy state; at a switch the best-so-far is forgotten. With
     ``[post] episodes > 0`` each replication's genome is post-evaluated at the end.
     ``post_only`` skips the evolution (a finished or stopped run post-evaluated again).
+    ``sinks`` (:mod:`evojax_swarm.io.sinks`) receive every chunk's metrics rows.
     """
     out_dir = Path(out_dir)
+    cfg = exp.config
+    n_rep = exp.replications
+    if resume_from is not None:  # every check before any file is touched
+        state, done, eval_steps = check_resume(exp, resume_from, out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     ckpt_dir = out_dir / "checkpoints"
     log = metrics_io.MetricsLog(out_dir / "metrics.jsonl")
-    cfg = exp.config
-    n_rep = exp.replications
-    key = jax.random.key(cfg["seed"])
-    if n_rep == 1:
-        state = exp.trainer.init(key)
-    else:
-        state = exp.trainer.init_many(jax.random.split(key, n_rep))
-    eval_steps = np.zeros(n_rep)
 
     if resume_from is not None:
-        try:
-            state, meta = checkpoint.load(resume_from, state)
-        except checkpoint.CheckpointError as e:
-            raise ConfigError(f"{e} (another scenario, profile or number of replications?)") from None
-        done = int(meta["generation"])
-        eval_steps = np.asarray(meta.get("eval_steps", eval_steps), np.float64).reshape(n_rep)
         log.truncate(done)
+        # the resolved scenario as it goes on (``--set generations=...`` on resume)
+        (out_dir / "config.toml").write_text(to_toml(cfg))
+        (out_dir / "config.json").write_text(json.dumps(cfg, indent=2) + "\n")
     else:
+        key = jax.random.key(cfg["seed"])
+        if n_rep == 1:
+            state = exp.trainer.init(key)
+        else:
+            state = exp.trainer.init_many(jax.random.split(key, n_rep))
+        eval_steps = np.zeros(n_rep)
         if log.path.exists():
             log.path.unlink()
         (out_dir / "config.toml").write_text(to_toml(cfg))
@@ -540,7 +678,10 @@ def run(
             if exp.stages:
                 piece["stage"] = np.full(np.shape(piece["generation"]), [u for u, _ in exp.stages].index(stage_end)
                                          if stage is not exp else len(exp.stages))  # fmt: skip
-            log.append(_rows(piece, n_rep))
+            rows = _rows(piece, n_rep)
+            log.append(rows)
+            for sink in sinks:  # trackers (evojax_swarm.io.sinks) see the rows metrics.jsonl got
+                sink.append(rows)
             done += n
             evals = n * exp.strategy.evals_per_generation * n_rep
             timing.write(json.dumps({"generation": done, "seconds": seconds, "generations": n,
@@ -588,6 +729,60 @@ def run(
         if pictures:
             summary["pictures"] = [str(p) for p in pictures]
     return summary
+
+
+def _state_shapes(exp: Experiment):
+    """The trainer state's structure, shapes and dtypes (traced, never compiled)."""
+    key = jax.random.key(0)
+    if exp.replications == 1:
+        return jax.eval_shape(lambda: exp.trainer.init(key))
+    return jax.eval_shape(lambda: jax.vmap(exp.trainer.init)(jax.random.split(key, exp.replications)))
+
+
+def check_resume(exp: Experiment, ckpt: Path, run_dir: Path) -> tuple[Any, int, np.ndarray]:
+    """A checkpoint checked against the run's config and its ``metrics.jsonl``; writes nothing.
+
+    Checked: the state's tree structure, every leaf's shape and dtype and the key
+    implementation (:func:`evojax_swarm.io.checkpoint.load`); the generation in its
+    header (an integer >= 0, equal to the state's own counter); its evaluation steps;
+    and that ``run_dir/metrics.jsonl`` (when there is one) is UTF-8 and holds every
+    generation up to it. Returns ``(state, generation, eval_steps f64[R])``; raises
+    :class:`ConfigError` (one line) otherwise.
+    """
+    n_rep = exp.replications
+    try:
+        state, meta = checkpoint.load(ckpt, _state_shapes(exp))
+    except checkpoint.CheckpointError as e:
+        raise ConfigError(f"{e} (another scenario, profile or number of replications?)") from None
+    done = meta.get("generation")
+    counters = np.unique(np.asarray(state.generation))
+    if not isinstance(done, int) or isinstance(done, bool) or done < 0:
+        raise ConfigError(f"checkpoint {ckpt}: 'generation' in its header must be an integer >= 0, got {done!r}")
+    if counters.size != 1 or int(counters[0]) != done:
+        raise ConfigError(f"checkpoint {ckpt}: header says generation {done}, its state says {counters.tolist()}")
+    steps = meta.get("eval_steps", [0.0] * n_rep)
+    steps = steps if isinstance(steps, list) else [steps]
+    if len(steps) != n_rep or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                                      and v >= 0 for v in steps):  # fmt: skip
+        raise ConfigError(f"checkpoint {ckpt}: 'eval_steps' must be {n_rep} finite numbers >= 0, got {steps!r}")
+    log_path = Path(run_dir) / "metrics.jsonl"
+    if log_path.is_file():
+        try:
+            text = log_path.read_bytes().decode("utf-8")
+        except UnicodeDecodeError as e:
+            raise ConfigError(f"{log_path}: not UTF-8 (byte {e.start}); cannot resume onto it") from None
+        rows = 0
+        for line in text.splitlines():
+            try:
+                row = json.loads(line) if line.strip() else None
+            except json.JSONDecodeError:
+                break  # a line torn by a kill: everything before it is intact (read_metrics alike)
+            if isinstance(row, dict) and isinstance(row.get("generation"), int) and row["generation"] <= done:
+                rows += 1
+        if rows != done * n_rep:
+            raise ConfigError(f"{log_path} holds {rows} rows up to generation {done}, the checkpoint {ckpt} needs "
+                              f"{done * n_rep}: not this run's log, or not its checkpoint")  # fmt: skip
+    return state, done, np.asarray(steps, np.float64)
 
 
 def _post_evaluate(exp: Experiment, state, out_dir: Path, best_fitness: np.ndarray, generation: int) -> float:

@@ -170,3 +170,22 @@ def test_eval_post_evaluates_the_best_genome(tmp_path, capsys):
     assert "config.toml is missing" in capsys.readouterr().err
     assert cli.main(["eval", str(out), "--trials", "0"]) == 2
     assert "--trials" in capsys.readouterr().err
+
+
+def test_a_run_made_under_a_profile_with_replications_evaluates_and_resumes(tmp_path, capsys):
+    """A run's config.toml records the profile applied (``profile = "quick"``) and may hold R
+    replications: ``eval`` scores each replication's best genome, ``--resume`` reads it back."""
+    out = tmp_path / "r"
+    assert cli.main(["run", "sphere_binary_ga", "--profile", "quick", "--set", "replications=2",
+                     "--out", str(out), "--quiet"]) == 0
+    assert 'profile = "quick"' in (out / "config.toml").read_text()
+    assert cli.main(["eval", str(out), "--trials", "3"]) == 0
+    rows = [json.loads(x) for x in (out / "eval.jsonl").read_text().splitlines()]
+    assert [(r["replication"], r["trial"]) for r in rows] == [(r, t) for r in range(2) for t in range(3)]
+    best = np.load(out / "best_genome.npy")
+    for r in range(2):  # the sphere is noise-free: every trial scores -|theta|^2 of that replication's best
+        assert all(np.isclose(row["fitness"], -float(np.sum(best[r] ** 2)), rtol=1e-5)
+                   for row in rows if row["replication"] == r)
+    assert cli.main(["run", "--resume", str(out), "--set", "generations=3", "--quiet"]) == 0
+    assert len(read_metrics(out / "metrics.jsonl")) == 3 * 2
+    assert "generations = 3" in (out / "config.toml").read_text()

@@ -3,7 +3,7 @@
 Every module of ``evojax_swarm`` is parsed with ``ast`` (nothing is imported); every
 ``import`` statement counts, at module level or inside a function. Layers, top to bottom::
 
-    cli > studies > experiment, config > trainer > io
+    cli > studies > experiment, config, sweep > trainer > io
         > tasks (with the episode loop) > strategies > policies > physics > struct
 
 A module may import its own layer and the layers below it. The exceptions the layer
@@ -24,14 +24,14 @@ ROOT = Path(__file__).resolve().parent.parent / PACKAGE
 LAYERS = (
     ("cli",),
     ("studies",),
-    ("experiment", "config"),
+    ("experiment", "config", "sweep"),
     ("trainer",),
     ("io",),
     ("tasks",),
     ("strategies",),
     ("policies",),
     ("physics",),
-    ("struct", "registry"),
+    ("struct", "registry", "ranges"),
 )
 RANK = {part: len(LAYERS) - i for i, parts in enumerate(LAYERS) for part in parts}
 

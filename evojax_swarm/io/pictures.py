@@ -47,6 +47,10 @@ from evojax_swarm.tasks.morphobots import Phototaxis
 
 __all__ = ["draw_best", "draw", "sbot_recordings", "plot_tracks"]
 
+#: what a picture of the best controller shows, said on it (the console reports another number)
+_ONE_TRIAL = ("the best genome in one new trial; the evolution's best_fitness (console, summary.json) "
+              "is its estimate over the evolution's own trials")
+
 #: the frame arrays of an MJX recording; every other entry but ``fitness`` is a fitness component
 _SBOT_FRAMES = ("time", "qpos", "mocap_pos")
 
@@ -95,7 +99,8 @@ def _draw_khepera(task: KheperaObstacleAvoidance, recording: dict, out_dir: Path
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     fit = float(recording["fitness"])
-    ax.set_title(f"{task.name}: N = {n}, {task.n_steps * task.control_dt:.0f} s, fitness {fit:.3f}", fontsize=9)
+    ax.set_title(f"{task.name}: N = {n}, {task.n_steps * task.control_dt:.0f} s, fitness in this trial {fit:.3f}\n"
+                 f"{_ONE_TRIAL}", fontsize=8)  # fmt: skip
     path = out_dir / f"{task.name}_best.png"
     fig.savefig(path, dpi=120, bbox_inches="tight")
     return [path]
@@ -125,12 +130,14 @@ def _draw_phototaxis(task: Phototaxis, recording: dict, out_dir: Path, theta: np
     ax.set_title(f"{task.design}s, N = {task.n_agents}, t = {times[-1]:.0f} s (w, b = {w[0]:.2f}, {w[1]:.2f})")
     ax2 = fig.add_subplot(1, 2, 2)
     ax2.plot(times / 60, lit, color=render.FRONTER if task.design == "fronter" else render.ALIGNER)
-    ax2.axhline(float(recording["lit_fraction"]), color="k", ls="--", lw=1, label="time average (fitness)")
+    fitness = float(recording["lit_fraction"])
+    ax2.axhline(fitness, color="k", ls="--", lw=1, label=f"time average {fitness:.3f}: this trial's fitness")
     ax2.set_xlabel("t (min)")
     ax2.set_ylabel("fraction in the light F (eq. 5)")
     ax2.set_ylim(0, 1)
     ax2.grid(alpha=0.3)
     ax2.legend()
+    fig.suptitle(_ONE_TRIAL, fontsize=9)
     fig.tight_layout()
     path = out_dir / "phototaxis_best.png"
     fig.savefig(path, dpi=110)

@@ -81,7 +81,44 @@ LAPACK path is asked for explicitly (``cholesky="lapack"``); the dense LAPACK la
 is safe only while its factorizations stay chained.
 """
 
-from evojax_swarm.physics.mjx.formations import (
+import contextlib
+import io
+import os
+import re
+import sys
+
+# mujoco-mjx's import prints two lines when the optional NVIDIA Warp backend is absent
+# ("Failed to import warp: ...", "Failed to import mujoco_warp: ..."); we never use that
+# backend. Those two lines, and only those, are dropped; anything else it prints passes.
+_WARP_LINE = re.compile(r"^Failed to import (warp|mujoco_warp): .*\n?", re.MULTILINE)
+if "mujoco.mjx" not in sys.modules:
+    _printed = io.StringIO()
+    with contextlib.redirect_stdout(_printed):
+        import mujoco.mjx  # noqa: F401
+    sys.stdout.write(_WARP_LINE.sub("", _printed.getvalue()))
+
+import mujoco  # noqa: E402
+
+_mujoco_log: list = [None]  # the file C MuJoCo's warnings go to; None: nowhere
+
+
+def _mujoco_warning(message: str) -> None:
+    # C MuJoCo's default appends warnings (e.g. "Nan, Inf or huge value in QACC") to
+    # MUJOCO_LOG.TXT in the working directory; here they go to the run directory's log.
+    path = _mujoco_log[0]
+    if path is not None:
+        with open(path, "a") as f:
+            f.write(message.rstrip() + "\n")
+
+
+def set_mujoco_log(path: str | os.PathLike | None) -> None:
+    """Send C MuJoCo's warnings to ``path`` (appended), or nowhere with ``None`` (the default)."""
+    _mujoco_log[0] = None if path is None else os.fspath(path)
+
+
+mujoco.set_mju_user_warning(_mujoco_warning)
+
+from evojax_swarm.physics.mjx.formations import (  # noqa: E402
     FORMATIONS,
     Formation,
     SwarmModel,
@@ -93,9 +130,9 @@ from evojax_swarm.physics.mjx.formations import (
     star,
     swarm_mjcf,
 )
-from evojax_swarm.physics.mjx.sbot import SBotGeometry
-from evojax_swarm.physics.mjx.sensors import encode_traction, swarm_traction
-from evojax_swarm.physics.mjx.stepping import (
+from evojax_swarm.physics.mjx.sbot import SBotGeometry  # noqa: E402
+from evojax_swarm.physics.mjx.sensors import encode_traction, swarm_traction  # noqa: E402
+from evojax_swarm.physics.mjx.stepping import (  # noqa: E402
     FAST,
     SolverOptions,
     check_no_concurrent_cholesky,
@@ -107,6 +144,7 @@ from evojax_swarm.physics.mjx.stepping import (
 )
 
 __all__ = [
+    "set_mujoco_log",
     "FORMATIONS",
     "Formation",
     "SwarmModel",
