@@ -19,7 +19,18 @@ BUILT = sorted(name for name, s in STUDIES.items() if s.run is not None)
 # steps are tested (test_swarmbot_experiment.py), and their committed runs are measured
 # again below.
 MJX_STUDIES = {"coordinated_motion", "hole_avoidance", "ant_aggregation", "ant_aggregation_variants"}
-QUICK_RUNS = [pytest.param(n, marks=pytest.mark.slow) if n in MJX_STUDIES else n for n in BUILT]
+# The quick profiles that cost more than ~10 s of CPU on the quiet 2-core machine (their
+# pieces are tested in the fast suite as the MJX studies' are: every scenario builds, every
+# task compiles a generation once, the studies' own tests in test_lecture_studies.py and
+# test_morphobots_studies.py) also run with -m slow. Measured per study, -n 0, 2-core CPU
+# (benchmarks/results/test_suite/NOTES.md): the Khepera studies 35-100 s, homing 45 s, noisy
+# Rosenbrock 38 s, Morphobots evolved 52 s under a load of ~3; the rest 6-27 s.
+# CI runs every quick profile after the fast suite: `pytest -m extended` (.ci/run).
+COSTLY_QUICK = {"khepera_noise_study", "khepera_group_size", "khepera_aggregation", "khepera_noise_map",
+                "morphobots_evolved", "homing", "noisy_rosenbrock", "khepera_obstacle_avoidance"}
+QUICK_RUNS = [pytest.param(n, marks=[pytest.mark.extended] + ([pytest.mark.slow] if n in MJX_STUDIES | COSTLY_QUICK
+                                                                  else []))
+              for n in BUILT]
 
 
 def test_the_registry_covers_every_seed():
