@@ -109,7 +109,9 @@ def _cmd_run(args) -> int:
     _sinks(args, None)  # a missing tracker package fails here, before anything runs
     if resume_ckpt is not None:  # a corrupt checkpoint or log: one line, before anything is printed or copied
         experiment.check_resume(exp, resume_ckpt, run_dir)
-    if resume_ckpt is not None and out != run_dir:
+    import jax
+
+    if resume_ckpt is not None and out != run_dir and jax.process_index() == 0:
         # resuming into another directory: carry the config and the log over first
         out.mkdir(parents=True, exist_ok=True)
         for name in ("config.toml", "config.json", "metrics.jsonl"):
@@ -141,8 +143,9 @@ def _cmd_run(args) -> int:
     from evojax_swarm.io import sinks as sinks_lib
     from evojax_swarm.physics import mjx as mjx_physics
 
-    trackers = _sinks(args, out)
-    mjx_physics.set_mujoco_log(out / "mujoco_log.txt")  # C MuJoCo's warnings, if any (instabilities)
+    main_process = jax.process_index() == 0  # several processes: only process 0 writes `out`
+    trackers = _sinks(args, out) if main_process else []
+    mjx_physics.set_mujoco_log(out / "mujoco_log.txt" if main_process else None)  # C MuJoCo's warnings, if any
     try:
         summary = experiment.run(exp, out, resume_from=resume_ckpt, progress=progress, sinks=trackers)
     finally:
@@ -158,7 +161,7 @@ def _cmd_run(args) -> int:
     if summary.get("pictures"):
         print("pictures: the best genome in one new trial (its fitness there is on the picture; "
               "best_fitness above is the evolution's estimate)")
-    print(_written(out))
+    print(_written(out) if main_process else f"process {jax.process_index()}: process 0 wrote the run directory")
     return 0
 
 
@@ -380,6 +383,10 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--out", help="run directory (default runs/<name>-<time>)")
     r.add_argument("--resume", metavar="RUN_DIR|CHECKPOINT", help="continue a run from its latest (or the given) checkpoint")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--coordinator", metavar="HOST:PORT", help="several processes (jax.distributed): process 0's "
+                   "address; with --num-processes and --process-id (or EVOJAX_SWARM_COORDINATOR, ...)")
+    r.add_argument("--num-processes", type=int, help="several processes: how many (see --coordinator)")
+    r.add_argument("--process-id", type=int, help="several processes: this one's index, 0 writes the run directory")
     r.add_argument("--log", action="append", choices=["tensorboard"], help="also log the metrics to a tracker "
                    "(RUN_DIR/tensorboard/; needs the [tensorboard] extra)")  # fmt: skip
     r.set_defaults(func=_cmd_run)
@@ -423,6 +430,14 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    from evojax_swarm import distributed
+
+    try:  # before JAX starts its backend; nothing without the flags or EVOJAX_SWARM_COORDINATOR, ...
+        distributed.initialize(getattr(args, "coordinator", None), getattr(args, "num_processes", None),
+                               getattr(args, "process_id", None))  # fmt: skip
+    except ValueError as e:
+        print(f"evojax-swarm: error: {e}", file=sys.stderr)
+        return 2
     from evojax_swarm.experiment import ConfigError
 
     try:

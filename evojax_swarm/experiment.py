@@ -65,6 +65,7 @@ import functools
 import inspect
 import json
 import math
+import tempfile
 import time
 import typing
 from pathlib import Path
@@ -630,6 +631,12 @@ def run(
     n_rep = exp.replications
     if resume_from is not None:  # every check before any file is touched
         state, done, eval_steps = check_resume(exp, resume_from, out_dir)
+    if jax.process_index() != 0:
+        # several processes (evojax_swarm.distributed): every one runs the same loop on the
+        # same replicated state, only process 0 writes the run directory; the others
+        # write into a scratch directory removed when the run returns
+        scratch = tempfile.TemporaryDirectory(prefix=f"evojax_swarm-process{jax.process_index()}-")
+        out_dir, draw, sinks = Path(scratch.name), False, ()
     out_dir.mkdir(parents=True, exist_ok=True)
     ckpt_dir = out_dir / "checkpoints"
     log = metrics_io.MetricsLog(out_dir / "metrics.jsonl")

@@ -14,7 +14,14 @@ chunks the host sees the state: that is where progress bars and checkpoints live
 
 The population axis is sharded over every visible device (``jax.sharding``): the
 evaluation is partitioned team-wise, the fitness is gathered before ``tell`` so the
-optimizer update is computed replicated. Results on n devices equal those on one
+optimizer update is computed replicated. Teams that do not divide over the devices
+are padded (inside the compiled generation, with copies of team 0) to the next
+multiple of the device count; the padded teams are sliced off right after the
+gather, so no fitness, counter, metric or best ever sees them, and a
+``PaddingWarning`` says so once. Over several processes
+(:mod:`evojax_swarm.distributed`) ``jax.devices()``, and so the mesh, span every
+process's devices; the state is replicated (:meth:`Trainer.place`), so each process
+holds all of it. Results on n devices equal those on one
 up to float rounding (XLA may vectorize a partitioned loop differently, so the last
 bit of a fitness can differ); on a fixed device set a run is bit-reproducible.
 """
@@ -22,6 +29,7 @@ bit of a fitness can differ); on a fixed device set a run is bit-reproducible.
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Any, Callable, Sequence
 
 import jax
@@ -37,7 +45,7 @@ from evojax_swarm.tasks.base import Evaluator
 
 Array = jax.Array
 
-__all__ = ["Trainer", "TrainState"]
+__all__ = ["Trainer", "TrainState", "PaddingWarning"]
 
 AGGREGATES = ("mean", "min", "median")
 
@@ -49,6 +57,26 @@ class TrainState:
     generation: Array  # i32[]: generations completed
     evaluations: Array  # i32[]: candidate evaluations (rows asked for) so far
     episodes: Array  # i32[]: episodes simulated so far (teams x trials)
+
+
+def _warn_padding(n_teams: int, padded: int, n_devices: int) -> None:
+    """Say once per process and size that a population is padded to shard it."""
+    if (n_teams, n_devices) in _PADDED:
+        return
+    _PADDED.add((n_teams, n_devices))
+    warnings.warn(
+        f"{n_teams} teams do not divide over {n_devices} devices: padding to {padded} "
+        f"(the {padded - n_teams} padded teams are copies of team 0, evaluated but never counted)",
+        PaddingWarning,
+        stacklevel=3,
+    )
+
+
+class PaddingWarning(UserWarning):
+    """The population axis is padded to a multiple of the device count (said once per size)."""
+
+
+_PADDED: set[tuple[int, int]] = set()
 
 
 def _aggregate(values: Array, how: str, axis: int) -> Array:
@@ -132,9 +160,12 @@ class Trainer:
 
         devices = list(jax.devices() if devices is None else devices)
         self.mesh = Mesh(np.array(devices), ("pop",)) if len(devices) > 1 else None
-        if self.mesh is not None and self.n_teams % len(devices):
-            # Uneven shards would pad; keep the population whole instead.
-            self.mesh = None
+        # Teams that do not divide over the devices are padded inside the compiled
+        # generation (copies of team 0, sliced off before anything counts them).
+        n_dev = len(devices) if self.mesh is not None else 1
+        self.n_teams_padded = -(-self.n_teams // n_dev) * n_dev
+        if self.n_teams_padded > self.n_teams:
+            _warn_padding(self.n_teams, self.n_teams_padded, len(devices))
         self.trace_count = 0  # how many times the chunk function was traced
         self._generation_jit = jax.jit(self._generation)
         self._chunk_jit = jax.jit(self._chunk)
@@ -159,27 +190,37 @@ class Trainer:
             return x
         return jax.lax.with_sharding_constraint(x, NamedSharding(self.mesh, spec))
 
+    def _pad(self, x: Array) -> Array:
+        """Teams axis (0) padded to ``n_teams_padded`` with copies of team 0."""
+        extra = self.n_teams_padded - self.n_teams
+        if not extra:
+            return x
+        return jnp.concatenate([x, jnp.repeat(x[:1], extra, axis=0)])
+
     def evaluate(self, key: Array, thetas: Array):
         """Every team in every trial. thetas: f32[rows, dim] -> (fitness f32[rows], components, aux)."""
-        team = self.task.team_size
-        teams = thetas.reshape(self.n_teams, team, -1)
+        team, n = self.task.team_size, self.n_teams
+        teams = self._pad(thetas.reshape(n, team, -1))
         teams = self._constrain(teams, P("pop"))
         if self.common_trials:
             trial_keys = jax.random.split(key, self.n_trials)
-            keys = jnp.broadcast_to(trial_keys, (self.n_teams,) + trial_keys.shape)
+            keys = jnp.broadcast_to(trial_keys, (self.n_teams_padded,) + trial_keys.shape)
         else:
-            keys = jax.random.split(key, (self.n_teams, self.n_trials))
+            # the real teams' keys do not depend on the padding: runs equal the unpadded ones
+            keys = self._pad(jax.random.split(key, (n, self.n_trials)))
         keys = self._constrain(keys, P("pop"))
         per_trial = jax.vmap(self.task.evaluate, in_axes=(0, None))  # over trials
         per_team = jax.vmap(per_trial, in_axes=(0, 0))  # over teams
-        ev = per_team(keys, teams)  # leaves: [n_teams, n_trials, team, ...]
+        ev = per_team(keys, teams)  # leaves: [n_teams_padded, n_trials, team, ...]
         # Gather before tell: the optimizer update runs replicated, never partitioned,
-        # so selection and ranking see one array whatever the device count.
-        fitness = self._constrain(ev.fitness, P())
-        components = self._constrain(ev.components, P())
+        # so selection and ranking see one array whatever the device count. The padded
+        # teams are dropped here, so no fitness, component, aux or best ever sees them.
+        fitness = self._constrain(ev.fitness, P())[:n]
+        components = {k: v[:n] for k, v in self._constrain(ev.components, P()).items()}
+        aux = jax.tree.map(lambda v: v[:n], ev.aux)
         fitness = _aggregate(fitness, self.aggregate, axis=1).reshape(-1)
         components = {k: jnp.mean(v, axis=1).reshape(-1) for k, v in components.items()}
-        return fitness, components, ev.aux
+        return fitness, components, aux
 
     def _neighbours(self, aux: dict) -> Array | None:
         """Task-provided neighbourhoods (first trial), block-diagonal over teams."""
@@ -249,12 +290,39 @@ class Trainer:
         def body(carry, i):
             return jax.lax.cond(i < n_active, run, skip, carry)
 
-        return jax.lax.scan(body, state, jnp.arange(self.chunk))
+        state, metrics = jax.lax.scan(body, state, jnp.arange(self.chunk))
+        # Replicated out as it came in (Trainer.place), so the next chunk reuses the executable.
+        return jax.tree.map(lambda x: self._constrain(x, P()), (state, metrics))
 
     # -- host API ------------------------------------------------------------
+    def place(self, tree: Any) -> Any:
+        """``tree`` replicated over the mesh, as the compiled chunk returns its state.
+
+        Without it the first chunk would see a state on one device and every later one
+        the chunk's replicated output: two compiles. Over several processes the leaves
+        become global arrays; every process must pass the same values.
+        """
+        if self.mesh is None:
+            return tree
+        sharding = NamedSharding(self.mesh, P())
+
+        def one(x):
+            if isinstance(x, jax.Array) and x.sharding == sharding:
+                return x
+            if jax.process_count() == 1:
+                return jax.device_put(x, sharding)
+            if isinstance(x, jax.Array) and jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key):
+                data = np.asarray(jax.random.key_data(x))
+                return jax.random.wrap_key_data(jax.make_array_from_callback(data.shape, sharding, lambda i: data[i]),
+                                                impl=jax.random.key_impl(x))  # fmt: skip
+            data = np.asarray(x)
+            return jax.make_array_from_callback(data.shape, sharding, lambda i: data[i])
+
+        return jax.tree.map(one, tree)
+
     def generation(self, state: TrainState) -> tuple[TrainState, dict]:
         """One compiled generation (mostly for interactive use and tests)."""
-        return self._generation_jit(state, self.params)
+        return self._generation_jit(self.place(state), self.place(self.params))
 
     def run(
         self,
@@ -271,9 +339,10 @@ class Trainer:
             raise ValueError(f"n_generations must be >= 0, got {n_generations}")
         pieces: list[dict[str, np.ndarray]] = []
         remaining = n_generations
+        state, params = self.place(state), self.place(self.params)
         while remaining > 0:
             n_active = min(self.chunk, remaining)
-            state, metrics = chunk_fn(state, self.params, jnp.int32(n_active))
+            state, metrics = chunk_fn(state, params, self.place(np.int32(n_active)))
             active = (slice(None),) * time_axis + (slice(0, n_active),)
             piece = {k: np.asarray(v)[active] for k, v in jax.device_get(metrics).items()}
             pieces.append(piece)
@@ -301,7 +370,7 @@ class Trainer:
 
             fn = jax.jit(jax.vmap(one, in_axes=(0, None)))
             self._replicate_cache[n_generations] = fn
-        states, metrics = fn(keys, self.params)
+        states, metrics = fn(self.place(keys), self.place(self.params))
         return states, {k: np.asarray(v) for k, v in jax.device_get(metrics).items()}
 
     def init_many(self, keys: Array) -> TrainState:

@@ -3,7 +3,7 @@
 Every module of ``evojax_swarm`` is parsed with ``ast`` (nothing is imported); every
 ``import`` statement counts, at module level or inside a function. Layers, top to bottom::
 
-    cli > studies > experiment, config, sweep > trainer > io
+    cli > studies > experiment, config, sweep > trainer, distributed > io
         > tasks (with the episode loop) > strategies > policies > physics > struct
 
 A module may import its own layer and the layers below it. The exceptions the layer
@@ -25,7 +25,7 @@ LAYERS = (
     ("cli",),
     ("studies",),
     ("experiment", "config", "sweep"),
-    ("trainer",),
+    ("trainer", "distributed"),
     ("io",),
     ("tasks",),
     ("strategies",),
