@@ -110,6 +110,14 @@ def _force_on_one(x_i, r_i, x_j, y_j, r_j, k_rep):
     return jnp.stack([jnp.sum(fx), jnp.sum(fy)])
 
 
+# How grid_contact_forces evaluates the candidates when not told (read at trace time):
+# "windowed" gathers each disc's 3 runs of 3 * capacity slots as a [n, 9 * capacity]
+# block and reduces it; "fused" adds the 9 * capacity candidates one by one, so the pass
+# is one elementwise fusion that never materialises the block (XLA's bytes accessed per
+# disc ~3.5x lower at capacity 3; on a 2-core CPU 2x slower: scalar gathers).
+DEFAULT_FORCE_PASS = "windowed"
+
+
 def grid_contact_forces(
     grid: CellGrid,
     position: Array,
@@ -118,14 +126,20 @@ def grid_contact_forces(
     k_rep: Array,
     *,
     batch_size: int | None = None,
+    force_pass: str | None = None,
 ) -> tuple[Array, Array]:
     """Contact forces ``f32[n, 2]`` through the cell grid, and ``overflow: bool[]``.
 
     ``overflow`` is True when some pair may have been missed: a cell held more than
     ``grid.capacity`` discs, or a disc in play is larger than half a cell.
-    ``batch_size`` discs are handled at a time (default: 512 on CPU, all elsewhere).
+    ``batch_size`` discs are handled at a time (default: 512 on CPU, all elsewhere;
+    windowed pass only). ``force_pass``: ``"windowed"`` or ``"fused"`` (default
+    :data:`DEFAULT_FORCE_PASS`); the two differ only in the order of the sums.
     A disc's own slot is skipped because its separation is exactly zero.
     """
+    force_pass = DEFAULT_FORCE_PASS if force_pass is None else force_pass
+    if force_pass not in ("windowed", "fused"):
+        raise ValueError(f"force_pass must be 'windowed' or 'fused', got {force_pass!r}")
     n = position.shape[0]
     (nx, ny), cap = grid.shape, grid.capacity
     f = _fill(grid, position, in_play)
@@ -138,6 +152,10 @@ def grid_contact_forces(
     slots = slots.at[:, flat].set(jnp.concatenate([position.T, radius[None, :]]), mode="drop",
                                   unique_indices=True)
     starts = block_starts(grid, f.coords)
+    if force_pass == "fused":
+        force = _fused_sum(slots, starts, position, radius, k_rep, 3 * cap)
+        force = jnp.where(in_play[:, None], force, 0.0)
+        return force, jnp.any(f.unplaced) | _cutoff_exceeded(grid, radius, in_play)
 
     def one(args):
         x_i, r_i, start = args
@@ -148,6 +166,20 @@ def grid_contact_forces(
     force = jax.lax.map(one, (position, radius, starts), batch_size=batch)
     force = jnp.where(in_play[:, None], force, 0.0)
     return force, jnp.any(f.unplaced) | _cutoff_exceeded(grid, radius, in_play)
+
+
+def _fused_sum(slots, starts, position, radius, k_rep, width):
+    """The windowed pass's sum, one candidate at a time: ``3 * width`` gathers of ``[n]``
+    from ``slots: f32[3, L]`` feeding one running sum (no ``[n, 3 * width]`` block)."""
+    x_i, y_i = position[:, 0], position[:, 1]
+    fx, fy = jnp.zeros_like(x_i), jnp.zeros_like(y_i)
+    for run in range(3):
+        for offset in range(width):
+            at = starts[:, run] + offset
+            x_j, y_j, r_j = (slots[c].at[at].get(mode="promise_in_bounds") for c in range(3))
+            ax, ay = _pair_xy(x_i - x_j, y_i - y_j, radius + r_j, k_rep)
+            fx, fy = fx + ax, fy + ay
+    return jnp.stack([fx, fy], axis=1)
 
 
 def dense_contact_forces(position: Array, radius: Array, in_play: Array, k_rep: Array) -> Array:
