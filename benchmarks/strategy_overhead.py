@@ -46,10 +46,14 @@ try:
     import optax  # noqa: E402
     from evosax.algorithms import PSO as EvosaxPSO  # noqa: E402
     from evosax.algorithms import Open_ES as EvosaxOpenES  # noqa: E402
+    from evosax.algorithms import SimpleGA as EvosaxSimpleGA  # noqa: E402
 except ImportError as err:  # pragma: no cover - depends on the environment
     sys.exit(f"strategy_overhead: evosax is needed for this benchmark ({err}); pip install 'evojax_swarm[bench]'")
 
 from evojax_swarm.strategies.openai_es import OpenAIES  # noqa: E402
+from evojax_swarm.strategies.ga import GA  # noqa: E402
+from evojax_swarm.strategies.noise_resistant_ga import NoiseResistantGA  # noqa: E402
+from evojax_swarm.strategies.noise_resistant_pso import NoiseResistantPSO  # noqa: E402
 from evojax_swarm.strategies.pso import PSO  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
@@ -113,12 +117,21 @@ def contenders(pop, dim):
         std_schedule=optax.constant_schedule(0.02),
     )
     pso = EvosaxPSO(population_size=pop, solution=jnp.zeros(dim))
+    simple_ga = EvosaxSimpleGA(population_size=pop, solution=jnp.zeros(dim))
+    # Noise-resistant variants evaluate 2 * pop_size candidates per generation
+    # (pop_size new + pop_size re-evaluations), so pop_size = pop // 2 scores
+    # the same number of candidates as the evosax side.
+    ga_kw = dict(encoding="real", n_parents=pop // 2)
     return [
         ("openai_es", "evosax", *evosax_side(open_es, "distribution", dim), "openai_es"),
         ("openai_es", "evojax_swarm", *ours(OpenAIES(dim=dim, pop_size=pop)), "openai_es"),
         ("pso", "evosax", *evosax_side(pso, "population", dim), "pso"),
         ("pso", "evojax_swarm", *ours(PSO(dim=dim, pop_size=pop, topology="global")), "pso"),
         ("pso_ring", "evojax_swarm", *ours(PSO(dim=dim, pop_size=pop, topology="ring")), "pso"),
+        ("nr_pso", "evojax_swarm", *ours(NoiseResistantPSO(dim=dim, pop_size=pop // 2, topology="global")), "pso"),
+        ("ga", "evosax", *evosax_side(simple_ga, "population", dim), "ga"),
+        ("ga", "evojax_swarm", *ours(GA(dim=dim, pop_size=pop, **ga_kw)), "ga"),
+        ("nr_ga", "evojax_swarm", *ours(NoiseResistantGA(dim=dim, pop_size=pop // 2, encoding="real", n_parents=pop // 4)), "ga"),
     ]
 
 
@@ -159,6 +172,45 @@ def time_scan(scan, state, key, n_scan):
     return (time.perf_counter() - t0) / n_scan, state
 
 
+# -- stream-changing options (never the default; measured only) -------------------
+def apply_options(options):
+    """Monkeypatch variants that change the random stream, to measure what they would gain.
+
+    ``ga_hash_hits``: the GA's per-gene mutation mask from one Threefry pair and a
+    lowbias32 hash per gene (as PSO's r1, r2) instead of a second Threefry draw of
+    ``pop * dim`` words. ``pso_particle_r``: r1, r2 drawn once per particle (shared
+    over the dimensions), as evosax's PSO does, instead of hashed per dimension.
+    Outputs differ from the library's; these are not used by the library.
+    """
+    import math
+
+    from evojax_swarm.strategies import ga as ga_mod
+    from evojax_swarm.strategies import pso as pso_mod
+
+    if "ga_hash_hits" in options:
+        def mutate_real(key, genes, rate, sigma, lo, hi):
+            k_where, k_noise = jax.random.split(key)
+            stride, offset = jax.random.bits(k_where, (2,), jnp.uint32)
+            index = jax.lax.iota(jnp.uint32, math.prod(genes.shape)).reshape(genes.shape)
+            word = pso_mod._lowbias32(index * (stride | jnp.uint32(1)) + offset)
+            hit = (word >> 8).astype(jnp.float32) * jnp.float32(2.0**-24) < rate
+            noise = sigma * jax.random.normal(k_noise, genes.shape, genes.dtype)
+            return jnp.clip(genes + jnp.where(hit, noise, 0.0), lo, hi)
+
+        ga_mod.mutate_real = mutate_real
+    if "pso_particle_r" in options:
+        def acceleration_weights(key, shape):
+            r = jax.random.uniform(key, (2,) + tuple(shape[:-1]) + (1,), jnp.float32)
+            return r[0], r[1]
+
+        pso_mod.acceleration_weights = acceleration_weights
+
+
+def only_versus(only):
+    table = {"openai_es": "openai_es", "pso": "pso", "pso_ring": "pso", "nr_pso": "pso", "ga": "ga", "nr_ga": "ga"}
+    return {table[x] for x in only}
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--pop", type=int, default=256)
@@ -166,15 +218,33 @@ def main(argv=None):
     parser.add_argument("--generations", type=int, default=200, help="timed calls of the jitted generation")
     parser.add_argument("--scan", type=int, default=100, help="generations per scanned call")
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--modes", default="loop,scan", help="comma-separated subset of loop,scan")
+    parser.add_argument("--only", default="", help="comma-separated strategy labels to keep (evosax counterparts kept)")
+    parser.add_argument("--condition", default=None,
+                        help="label of the machine condition (default: 'pinned:<cpus>' when the affinity mask is "
+                             "narrower than the machine, else 'quiet:<cpus>')")
     parser.add_argument("--out", type=Path, default=None,
                         help="JSON lines are appended here (default: benchmarks/results/strategy_overhead_<platform>.jsonl)")
+    parser.add_argument("--option", default="", help="comma-separated stream-changing variants to measure "
+                        "instead of the library's code (ga_hash_hits, pso_particle_r); see apply_options")
     args = parser.parse_args(argv)
+    options = sorted(filter(None, args.option.split(",")))
+    apply_options(options)
 
     device = jax.devices()[0]
     if args.out is None:
         args.out = RESULTS / f"strategy_overhead_{device.platform}.jsonl"
+    cpus = sorted(os.sched_getaffinity(0))
+    condition = args.condition or (f"pinned:{len(cpus)}" if len(cpus) < os.cpu_count() else f"quiet:{len(cpus)}")
+    modes = [m for m in args.modes.split(",") if m]
     common = {
         "benchmark": "strategy_overhead",
+        "machine": os.uname().nodename,
+        "cpus_allowed": cpus,
+        "condition": condition,
+        "loadavg_start": [round(x, 2) for x in os.getloadavg()],
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
+        "options": options,
         "pop": args.pop,
         "dim": args.dim,
         "device": f"{device.platform}:{device.device_kind}",
@@ -184,7 +254,12 @@ def main(argv=None):
     }
     key = jax.random.key(0)
     entries = []
+    only = set(filter(None, args.only.split(",")))
     for label, impl, init, generation, versus in contenders(args.pop, args.dim):
+        if only and impl != "evosax" and label not in only:
+            continue
+        if only and impl == "evosax" and not any(v == label for v in only_versus(only)):
+            continue
         state, step, scan, c_loop, c_scan = compile_both(init, generation, key, args.scan)
         entries.append(dict(label=label, impl=impl, versus=versus, state=state, step=step, scan=scan,
                             compile={"loop": c_loop, "scan": c_scan}, times={"loop": [], "scan": []}))
@@ -193,19 +268,28 @@ def main(argv=None):
     keys = list(jax.random.split(jax.random.key(1), args.generations))
     for _ in range(args.repeats):  # interleaved: every side once per round
         for e in entries:
-            dt, e["state"] = time_loop(e["step"], e["state"], keys)
-            e["times"]["loop"].append(dt)
-            dt, e["state"] = time_scan(e["scan"], e["state"], jax.random.key(2), args.scan)
-            e["times"]["scan"].append(dt)
+            if "loop" in modes:
+                dt, e["state"] = time_loop(e["step"], e["state"], keys)
+                e["times"]["loop"].append(dt)
+            if "scan" in modes:
+                dt, e["state"] = time_scan(e["scan"], e["state"], jax.random.key(2), args.scan)
+                e["times"]["scan"].append(dt)
 
-    per_gen = {(e["label"], e["impl"], mode): statistics.median(e["times"][mode]) for e in entries for mode in ("loop", "scan")}
+    loadavg_end = [round(x, 2) for x in os.getloadavg()]
+    per_gen = {(e["label"], e["impl"], mode): statistics.median(e["times"][mode]) for e in entries for mode in modes}
+    best = {(e["label"], e["impl"], mode): min(e["times"][mode]) for e in entries for mode in modes}
     lines = []
     for e in entries:
-        for mode in ("loop", "scan"):
+        for mode in modes:
             us = per_gen[(e["label"], e["impl"], mode)] * 1e6
             ref = per_gen[(e["versus"], "evosax", mode)] * 1e6
+            us_best = best[(e["label"], e["impl"], mode)] * 1e6
+            ref_best = best[(e["versus"], "evosax", mode)] * 1e6
             lines.append({
                 **common,
+                "loadavg_end": loadavg_end,
+                "per_gen_us_best": round(us_best, 2),
+                "ratio_vs_evosax_best": round(us_best / ref_best, 3),
                 "impl": e["impl"],
                 "strategy": e["label"],
                 "compared_with": f"evosax:{e['versus']}",
@@ -222,14 +306,15 @@ def main(argv=None):
             print(text)
             f.write(text + "\n")
 
-    print(f"\n{'strategy':<12}{'mode':<6}{'evosax us':>12}{'ours us':>12}{'ratio':>8}{'compile ours/evosax s':>24}")
+    print(f"\ncondition {condition}, load {common['loadavg_start']} -> {loadavg_end}; median (best)")
+    print(f"{'strategy':<12}{'mode':<6}{'evosax us':>12}{'ours us':>12}{'ratio':>8}{'best ratio':>11}{'compile ours/evosax s':>24}")
     by_key = {(ln["strategy"], ln["impl"], ln["mode"]): ln for ln in lines}
     for ln in lines:
         if ln["impl"] != "evojax_swarm":
             continue
         ref = by_key[(ln["compared_with"].split(":")[1], "evosax", ln["mode"])]
         print(f"{ln['strategy']:<12}{ln['mode']:<6}{ref['per_gen_us']:>12.1f}{ln['per_gen_us']:>12.1f}"
-              f"{ln['ratio_vs_evosax']:>8.2f}{ln['compile_s']:>12.3f}/{ref['compile_s']:.3f}")
+              f"{ln['ratio_vs_evosax']:>8.2f}{ln['ratio_vs_evosax_best']:>11.2f}{ln['compile_s']:>12.3f}/{ref['compile_s']:.3f}")
 
 
 if __name__ == "__main__":

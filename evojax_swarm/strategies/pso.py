@@ -46,7 +46,6 @@ half the box, ``v_max = (hi - lo) / 2`` (:meth:`PSO.default_params`).
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import ClassVar
 
 import jax
@@ -94,8 +93,15 @@ def local_best(pbest_pos: Array, pbest_fit: Array, neighbours: Array) -> Array:
     that it is not pulled towards an arbitrary, never-scored position.
     """
     heard = jnp.where(neighbours, pbest_fit[None, :], -jnp.inf)
-    leader = jnp.argmax(heard, axis=1)
-    has_leader = jnp.max(heard, axis=1) > -jnp.inf
+    # jnp.argmax(heard, axis=1), in two plain reductions: XLA:CPU lowers the
+    # (value, index) pair reduce of argmax to a scalar loop, which made this
+    # pop x pop step most of a ring PSO's generation on one core. Same result:
+    # the first column holding the row maximum (the first NaN if there is one).
+    top = jnp.max(heard, axis=1)
+    is_top = jnp.where(jnp.isnan(top)[:, None], jnp.isnan(heard), heard == top[:, None])
+    n = pbest_fit.shape[0]
+    leader = jnp.min(jnp.where(is_top, jax.lax.broadcasted_iota(jnp.int32, heard.shape, 1), n), axis=1)
+    has_leader = top > -jnp.inf
     leader = jnp.where(has_leader, leader, jnp.arange(pbest_fit.shape[0]))
     return pbest_pos[leader]
 
@@ -146,9 +152,19 @@ def acceleration_weights(key: Array, shape: tuple[int, ...]) -> tuple[Array, Arr
 
     Returns ``(r1, r2)``, each f32 of ``shape``.
     """
-    stride, offset = jax.random.bits(key, (2,), jnp.uint32)
-    index = jax.lax.iota(jnp.uint32, math.prod(shape)).reshape(shape)
-    word = _lowbias32(index * (stride | jnp.uint32(1)) + offset)
+    multiplier, offset = jax.random.bits(key, (2,), jnp.uint32)
+    # index * a + b with the row-major element index written per axis,
+    # sum_k iota_k * (stride_k * a) (the same uint32 values, arithmetic mod 2^32):
+    # each iota is scaled by a per-generation number, so XLA fuses it into the
+    # consumer instead of hoisting a u32[pop, dim] index out of a scan and
+    # reading it back from memory on every step.
+    a = multiplier | jnp.uint32(1)
+    hashed_in = jnp.broadcast_to(offset, shape)
+    stride = 1
+    for axis in reversed(range(len(shape))):
+        hashed_in = hashed_in + jax.lax.broadcasted_iota(jnp.uint32, shape, axis) * (jnp.uint32(stride) * a)
+        stride *= shape[axis]
+    word = _lowbias32(hashed_in)
     scale = jnp.float32(2.0**-16)
     return (word >> 16).astype(jnp.float32) * scale, (word & 0xFFFF).astype(jnp.float32) * scale
 
