@@ -279,8 +279,11 @@ def _cmd_list(args) -> int:
             desc, profiles = f"(does not load: {e})", []
         extra = f" [profiles: {', '.join(profiles)}]" if profiles else ""
         print(f"  {name:34s}{mark} {desc}{extra}")
-    print("tasks:      " + ", ".join(sorted(TASKS)))
-    print("strategies: " + ", ".join(sorted(STRATEGIES)))
+    # a namespace (brax:<env>, evosax:<algorithm>) resolves a whole family on demand
+    print("tasks:      " + ", ".join(sorted(k for k in TASKS if ":" not in k)
+                                     + [f"{p}:<name>" for p in sorted(TASKS.namespaces)]))
+    print("strategies: " + ", ".join(sorted(k for k in STRATEGIES if ":" not in k)
+                                     + [f"{p}:<name>" for p in sorted(STRATEGIES.namespaces)]))
     print("policies:   " + ", ".join(sorted(POLICIES)))
     print("studies:    " + ", ".join(sorted(STUDIES)) + "   (evojax-swarm reproduce --list)")
     return 0

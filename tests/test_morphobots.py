@@ -207,11 +207,16 @@ def test_learning_period_runs_vmapped_and_jitted():
 def test_scaling_benchmark_goals_from_measurements():
     import importlib.util
     import pathlib
+    import sys
 
     path = pathlib.Path(__file__).resolve().parent.parent / "benchmarks" / "active2d_scaling.py"
     spec = importlib.util.spec_from_file_location("active2d_scaling", path)
     bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    sys.modules[spec.name] = bench  # its dataclasses look their module up there
+    try:
+        spec.loader.exec_module(bench)
+    finally:
+        del sys.modules[spec.name]
 
     def rec(impl, n, b, rate):
         return {"impl": impl, "n_agents": n, "batch": b, "run_s": 1.0, "agent_steps_per_s": rate,
@@ -222,7 +227,9 @@ def test_scaling_benchmark_goals_from_measurements():
     g = bench.goals(lines)
     assert g["cost_growth_512_8192"] == pytest.approx(1.25) and g["flatness_goal_met"]
     assert g["speedup_vs_jax_md"] == {"1x512": pytest.approx(5.0)} and g["speedup_goal_met"]
-    assert g["throughput_goal_met"]
+    # issue 26's goal at 64 x 8192 is 3e9 agent-steps/s (issue 3's was 1e9)
+    assert not g["throughput_goal_met"]
+    assert bench.goals(lines[:-1] + [rec("active2d-grid", 8192, 64, 3.2e9)])["throughput_goal_met"]
 
 
 @pytest.mark.slow
