@@ -51,6 +51,7 @@ except ImportError as err:  # pragma: no cover - depends on the environment
     sys.exit(f"strategy_overhead: evosax is needed for this benchmark ({err}); pip install 'evojax_swarm[bench]'")
 
 from evojax_swarm.strategies.openai_es import OpenAIES  # noqa: E402
+from evojax_swarm import struct  # noqa: E402
 from evojax_swarm.strategies.ga import GA  # noqa: E402
 from evojax_swarm.strategies.noise_resistant_ga import NoiseResistantGA  # noqa: E402
 from evojax_swarm.strategies.noise_resistant_pso import NoiseResistantPSO  # noqa: E402
@@ -71,8 +72,8 @@ def sphere(x):
 
 
 # -- one generation per side ----------------------------------------------------
-def ours(strategy):
-    params = strategy.default_params()
+def ours(strategy, **params_overrides):
+    params = struct.replace(strategy.default_params(), **params_overrides)
 
     def init(key):
         return strategy.init(key, params)
@@ -121,7 +122,12 @@ def contenders(pop, dim):
     # Noise-resistant variants evaluate 2 * pop_size candidates per generation
     # (pop_size new + pop_size re-evaluations), so pop_size = pop // 2 scores
     # the same number of candidates as the evosax side.
+    # evosax's SimpleGA (Such et al. 2017) keeps the best half and adds N(0, 1) noise to
+    # every gene: our GA with n_parents = pop / 2, sigma 1 and mutation_rate 1 is the same
+    # algorithm. "ga_rate0.03" is the swarm-bot papers' sparse mutation (3% of the genes),
+    # which evosax has no operator for: its per-gene mask is a second Threefry pass.
     ga_kw = dict(encoding="real", n_parents=pop // 2)
+    like_evosax = dict(mutation_rate=1.0, sigma=1.0)
     return [
         ("openai_es", "evosax", *evosax_side(open_es, "distribution", dim), "openai_es"),
         ("openai_es", "evojax_swarm", *ours(OpenAIES(dim=dim, pop_size=pop)), "openai_es"),
@@ -130,8 +136,10 @@ def contenders(pop, dim):
         ("pso_ring", "evojax_swarm", *ours(PSO(dim=dim, pop_size=pop, topology="ring")), "pso"),
         ("nr_pso", "evojax_swarm", *ours(NoiseResistantPSO(dim=dim, pop_size=pop // 2, topology="global")), "pso"),
         ("ga", "evosax", *evosax_side(simple_ga, "population", dim), "ga"),
-        ("ga", "evojax_swarm", *ours(GA(dim=dim, pop_size=pop, **ga_kw)), "ga"),
-        ("nr_ga", "evojax_swarm", *ours(NoiseResistantGA(dim=dim, pop_size=pop // 2, encoding="real", n_parents=pop // 4)), "ga"),
+        ("ga", "evojax_swarm", *ours(GA(dim=dim, pop_size=pop, **ga_kw), **like_evosax), "ga"),
+        ("ga_rate0.03", "evojax_swarm", *ours(GA(dim=dim, pop_size=pop, **ga_kw)), "ga"),
+        ("nr_ga", "evojax_swarm",
+         *ours(NoiseResistantGA(dim=dim, pop_size=pop // 2, encoding="real", n_parents=pop // 4), **like_evosax), "ga"),
     ]
 
 
@@ -207,7 +215,7 @@ def apply_options(options):
 
 
 def only_versus(only):
-    table = {"openai_es": "openai_es", "pso": "pso", "pso_ring": "pso", "nr_pso": "pso", "ga": "ga", "nr_ga": "ga"}
+    table = {"openai_es": "openai_es", "pso": "pso", "pso_ring": "pso", "nr_pso": "pso", "ga": "ga", "ga_rate0.03": "ga", "nr_ga": "ga"}
     return {table[x] for x in only}
 
 

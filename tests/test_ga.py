@@ -295,3 +295,20 @@ def test_generation_compiles_once_per_structure():
             fitness = np.zeros(strategy.evals_per_generation)
             one_generation(strategy, init(strategy, params, seed=seed), params, fitness, seed=seed)
     assert TRACES[BINARY] == TRACES[REAL] == TRACES[NR_TINY] == 1
+
+
+def test_bernoulli_hits_is_jax_bernoulli_and_skips_nothing_it_should_not():
+    """Same mask as ``jax.random.bernoulli`` at every rate, jitted and vmapped over the rate;
+    at rate 1 the skipped draw is all-true anyway (a uniform draw lies in [0, 1))."""
+    from evojax_swarm.strategies.ga import bernoulli_hits
+
+    key = jax.random.key(3)
+    shape = (64, 33)
+    rates = jnp.array([0.0, 0.03, 0.5, 1.0], jnp.float32)
+    ours = jax.jit(jax.vmap(lambda r: bernoulli_hits(key, r, shape)))(rates)
+    ref = jax.vmap(lambda r: jax.random.bernoulli(key, r, shape))(rates)
+    np.testing.assert_array_equal(np.asarray(ours), np.asarray(ref))
+    for r in rates:
+        one = jax.jit(bernoulli_hits, static_argnums=2)(key, r, shape)
+        np.testing.assert_array_equal(np.asarray(one), np.asarray(jax.random.bernoulli(key, r, shape)))
+    assert bool(jnp.all(ours[-1])) and not bool(jnp.any(ours[0]))

@@ -53,6 +53,7 @@ __all__ = [
     "GAParams",
     "GAState",
     "GeneticStrategy",
+    "bernoulli_hits",
     "decode_bits",
     "mutate_bits",
     "mutate_real",
@@ -90,6 +91,22 @@ def decode_bits(bits: Array, n_bits: int, lo: float, hi: float) -> Array:
     return jnp.where(2 * k <= k_max, from_lo, from_hi)
 
 
+def bernoulli_hits(key: Array, rate: Array, shape: tuple[int, ...]) -> Array:
+    """``jax.random.bernoulli(key, rate, shape)``, without its draw where ``rate >= 1``.
+
+    A uniform draw lies in ``[0, 1)``, so at ``rate >= 1`` every locus is hit whatever
+    the key: the skipped draw changes neither the result nor the random stream. It
+    saves a Threefry pass of ``prod(shape)`` words when every gene mutates (the Simple
+    GA of Such et al. 2017, evosax's ``SimpleGA``). Under ``vmap`` over ``rate`` the
+    ``cond`` is a select and both sides are computed.
+    """
+    return jax.lax.cond(
+        rate >= 1,
+        lambda: jnp.ones(shape, jnp.bool_),
+        lambda: jax.random.bernoulli(key, rate, shape),
+    )
+
+
 def mutate_bits(key: Array, bits: Array, rate: Array, resample: bool = False) -> Array:
     """Each bit of ``uint8[n, L]`` mutated with probability ``rate``.
 
@@ -97,17 +114,17 @@ def mutate_bits(key: Array, bits: Array, rate: Array, resample: bool = False) ->
     """
     if resample:
         k_where, k_value = jax.random.split(key)
-        hit = jax.random.bernoulli(k_where, rate, bits.shape)
+        hit = bernoulli_hits(k_where, rate, bits.shape)
         fresh = jax.random.bernoulli(k_value, 0.5, bits.shape).astype(bits.dtype)
         return jnp.where(hit, fresh, bits)
-    hit = jax.random.bernoulli(key, rate, bits.shape)
+    hit = bernoulli_hits(key, rate, bits.shape)
     return bits ^ hit.astype(bits.dtype)
 
 
 def mutate_real(key: Array, genes: Array, rate: Array, sigma: Array, lo: float, hi: float) -> Array:
     """Each gene of ``f32[n, dim]`` perturbed by ``N(0, sigma^2)`` with probability ``rate``, clipped."""
     k_where, k_noise = jax.random.split(key)
-    hit = jax.random.bernoulli(k_where, rate, genes.shape)
+    hit = bernoulli_hits(k_where, rate, genes.shape)
     noise = sigma * jax.random.normal(k_noise, genes.shape, genes.dtype)
     return jnp.clip(genes + jnp.where(hit, noise, 0.0), lo, hi)
 
