@@ -329,3 +329,45 @@ def test_pictures_split_the_sub_epochs(tmp_path, monkeypatch):
         np.testing.assert_allclose(rec["survival"], 1.0)
         np.testing.assert_allclose(rec["exploration"], 1 / 25, rtol=1e-6)
         assert np.all(rec["distance"] >= 0) and np.all(rec["f_e1"] <= 1)
+
+
+# Two MJX models compiled for a few control steps each, and one vmapped episode traced
+# (~40 s CPU): CI's extended step.
+@pytest.mark.slow
+@pytest.mark.extended
+def test_e1_runs_in_its_own_model_as_under_the_arena_and_stays_a_conditional(task):
+    """e1 steps the flat model (no arena geoms); the same control steps in the arena model
+    with the chain on the room's floor, ``drop`` below the arena (where e1 ran before),
+    give the same motion: the arena's contact pairs carry no force there. Under ``vmap``
+    the choice of model stays a ``cond`` (the step index is the same for every world)."""
+    from mujoco import mjx
+
+    from evojax_swarm.physics.mjx import stepping
+
+    sw, n = task.swarm, 12
+    rng = np.random.default_rng(0)
+    ctrl = jnp.asarray(rng.uniform(-1, 1, (n, sw.n_robots, 3)) * [task.max_wheel_speed, task.max_wheel_speed, 0.0],
+                       jnp.float32).reshape(n, -1)  # fmt: skip
+    qpos = line_qpos(task, 0.2, -0.1, chain_yaw=0.7, headings=[0.3, -1.0, 2.0, 0.5])
+    z = int(sw.root_qpos[0]) + 2
+
+    def drive(step, data):
+        return jax.lax.scan(lambda d, c: (step(d.replace(ctrl=c)), d.qpos), data, ctrl)[1]
+
+    def in_e1(data):
+        return task._e1_physics(data)
+
+    def under_the_arena(data):
+        return stepping.substeps(task.mjx_model, data, task.n_substeps, task.solver_options)
+
+    d0 = mjx.make_data(task.mjx_model).replace(qpos=qpos)
+    ours = np.asarray(jax.jit(lambda d: drive(in_e1, d))(d0))
+    below = np.array(jax.jit(lambda d: drive(under_the_arena, d))(d0.replace(qpos=qpos.at[z].add(-task.drop))))
+    below[:, z] += task.drop
+    assert np.abs(ours[-1] - ours[0]).max() > 0.01  # it moved
+    np.testing.assert_allclose(ours, below, atol=2e-4)
+    assert mjx.make_data(task.e1_mjx_model)._impl.contact.dist.shape[0] < d0._impl.contact.dist.shape[0]
+
+    thetas = jnp.zeros((2, 1, task.dim))
+    jaxpr = jax.make_jaxpr(jax.vmap(task.evaluate))(jax.random.split(jax.random.key(0), 2), thetas)
+    assert str(jaxpr).count(" cond[") >= 1

@@ -178,7 +178,10 @@ def test_study_runs_measures_and_resumes(tmp_path):
     assert best.shape == (2, 10) and np.isfinite(best).all()
     post = read_post(out)
     assert post.means.shape == (2,) and np.all((post.means >= 0) & (post.means <= 1.5))
-    np.testing.assert_array_equal(np.load(out / "best_controller.npy"), best[int(np.argmax(post.means))])
+    # the post-evaluated genomes are the best of the last generation ([post] genome = "last")
+    post_genomes = np.load(out / "evolution" / "post_genome.npy")
+    assert post_genomes.shape == (2, 10)
+    np.testing.assert_array_equal(np.load(out / "best_controller.npy"), post_genomes[int(np.argmax(post.means))])
     (rec,) = [json.loads(x) for x in (out / "generalization.jsonl").read_text().splitlines()]
     assert rec["condition"] == "line 4" and rec["n_trials"] == 2 and rec["avg_cm"] >= 0
     assert (out / "generalization.png").stat().st_size > 0 and (out / "semirigid_sweep.png").stat().st_size > 0

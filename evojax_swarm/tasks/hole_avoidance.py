@@ -109,8 +109,20 @@ Where the paper is silent (our assumptions)
   zones full marks (F_x = min(1, visited / n); 6 is what a 3 m path from the centre
   along the corridors reaches by the centroid). The component ``zones`` is the raw
   count, whatever the normalisation.
-- *e1 arena.* "a flat environment": the room's floor, an unbounded plane ``drop`` below
-  the arena (with ``hole_model = "rule"``, the plane everywhere); ground sensors read 1.
+- *e1 arena.* "a flat environment": an unbounded plane, and the ground sensors read 1.
+  With ``hole_model = "physics"`` e1 runs in a second model of the same swarm-bot with
+  the plane at ``z = 0`` and no arena geoms (:attr:`HoleAvoidance.e1_mjx_model`, the
+  coordinated-motion world), and e2 in the arena's: the arena's sphere-box pairs are 4
+  of every 5 contact slots of a step, and on a plane they never touch. The state moves
+  between the two ``mjx.Data`` through :func:`~evojax_swarm.physics.mjx.stepping.carry_state`;
+  which model a control step runs is a ``lax.cond`` on the step index, which is the same
+  for every world of a batch and so stays a conditional under ``vmap``. The motion is
+  the same as on the room's floor below the arena, where e1 ran before
+  (tests/test_mjx_hole_avoidance.py, to 2e-4 m over 12 control steps), and an episode
+  runs 1.45x / 1.39x faster at a batch of 16 / 64 on the 2-core CPU, same run
+  (``benchmarks/results/hole_avoidance_physics/e1_model_speed.*``).
+  (Before, the first observation of e1 read 0 on every ground sensor: the rays were cast
+  from a reset ``mjx.Data`` whose body poses were not yet computed. Now e1 reads 1.)
 - *The drop, the sensor range and the fall depth* (30 cm, 5 cm, 3 cm) are ours; the paper
   gives none. Any drop deeper than the sensor range and an s-bot's height reads the same.
 - *Ground sensor noise* (5%, uniform) mirrors the traction sensor's; the paper
@@ -139,7 +151,7 @@ from evojax_swarm.physics.mjx import formations as formations_lib
 from evojax_swarm.physics.mjx import sensors, stepping, terrain
 from evojax_swarm.tasks.base import register_task
 from evojax_swarm.ranges import Range
-from evojax_swarm.tasks.coordinated_motion import CoordinatedMotion
+from evojax_swarm.tasks.coordinated_motion import CoordinatedMotion, _mjx_model
 
 Array = jax.Array
 
@@ -232,7 +244,7 @@ class HoleAvoidance(CoordinatedMotion):
     ground_sensor_angles: tuple[float, ...] = (45.0, 135.0, 225.0, 315.0)  # degrees, chassis frame
     ground_noise: float = 0.05  # uniform, fraction of full scale
     hole_model: str = "physics"  # "physics": an arena of boxes over a drop; "rule": a flat plane, holes as geometry
-    drop: float = 0.3  # m: depth of the room's floor below the arena (physics); e1 runs down there
+    drop: float = 0.3  # m: depth of the room's floor below the arena (physics), where a falling s-bot would land
     ground_sensor_range: float = 0.05  # m along the ray: the IR sensor sees a floor this close (physics)
     fall_depth: float = 0.03  # m: fallen once a chassis is this far below its rest height (fall_rule "height")
     fall_rule: str = "height"
@@ -283,7 +295,7 @@ class HoleAvoidance(CoordinatedMotion):
         if (self.walls or self.obstacles) and self.hole_model != "physics":
             raise ValueError('walls and obstacles need hole_model = "physics"')
         if self.hole_model == "physics" and self.drop <= 0.15:
-            raise ValueError(f"drop must be > 0.15 m (an s-bot must fit under the arena in e1), got {self.drop}")
+            raise ValueError(f"drop must be > 0.15 m (deeper than an s-bot is tall, beyond the ground sensors), got {self.drop}")
         if self.arena_size <= 0 or self.zone_size <= 0:
             raise ValueError("arena_size and zone_size must be > 0")
         ratio = self.arena_size / self.zone_size
@@ -324,6 +336,13 @@ class HoleAvoidance(CoordinatedMotion):
             flat.formation, flat.geometry, flat.links, self.physics_dt, pivot_range=flat.pivot_range,
             terrain=self.terrain,
         )
+
+    @property
+    def e1_mjx_model(self) -> mjx.Model:
+        """The model e1 runs in (``hole_model = "physics"``): the same swarm-bot on a plane
+        at ``z = 0`` and nothing else (the coordinated-motion world), so that the arena's
+        sphere-box contact pairs, 4 of every 5 contact slots, cost nothing in e1."""
+        return _mjx_model(super().swarm, self.solver_options, jax.default_backend())
 
     @functools.cached_property
     def rest_chassis_z(self) -> float:
@@ -390,15 +409,15 @@ class HoleAvoidance(CoordinatedMotion):
         """f32[n, n_sensors] in [0, 1]: 1 over the floor, 0 over a hole, plus noise.
 
         ``hole_model = "physics"``: a floor within ``ground_sensor_range`` along the sensor's
-        ray (the room's floor ``drop`` below the arena is out of range; in e1 the s-bots
-        run on it and see it). ``"rule"``: the geometric floor test, flat ground in e1.
+        ray (the room's floor ``drop`` below the arena is out of range). ``"rule"``: the
+        geometric floor test. In e1 (flat ground) every sensor reads 1, for both.
         """
         if self.hole_model == "physics":
             ground = jnp.isfinite(self.ground_rays(world.data, world.front))
         else:
             points = self.ground_sensor_points(world.data, world.front)
             ground = jax.vmap(jax.vmap(self._on_ground))(points)
-            ground = jnp.where(world.t >= self.e1_steps, ground, True)  # e1: flat ground everywhere
+        ground = jnp.where(world.t >= self.e1_steps, ground, True)  # e1: flat ground everywhere
         noise = jax.random.uniform(key, ground.shape, minval=-self.ground_noise, maxval=self.ground_noise)
         return jnp.clip(ground.astype(jnp.float32) + noise, 0.0, 1.0)
 
@@ -444,12 +463,8 @@ class HoleAvoidance(CoordinatedMotion):
     def reset(self, key: Array) -> HoleWorld:
         k_e1, k_e2 = jax.random.split(key)
         w = super().reset(k_e1)  # e1: the coordinated-motion start (random chassis, chain along x)
-        data = w.data
-        if self.hole_model == "physics":  # e1 on the room's floor, drop below the arena
-            z = jnp.asarray(self.swarm.root_qpos) + 2
-            data = data.replace(qpos=data.qpos.at[z].add(-self.drop))
         return HoleWorld(
-            data=data,
+            data=w.data,
             front=w.front,
             start=w.start,
             inversions=w.inversions,
@@ -471,12 +486,29 @@ class HoleAvoidance(CoordinatedMotion):
     def step(self, key: Array, world: HoleWorld, actions: Array) -> HoleWorld:
         del key  # deterministic physics; the sensor noise is drawn in observe
         ctrl = self.motor_commands(actions, world.front).reshape(-1)
-        data = stepping.substeps(self.mjx_model, world.data.replace(ctrl=ctrl), self.n_substeps, self.solver_options)
+        data = world.data.replace(ctrl=ctrl)
+        if self.hole_model == "physics":
+            # ``t`` is the same for every world of a batch (it never depends on a key),
+            # so under ``vmap`` this stays a conditional: each control step runs one model.
+            data = jax.lax.cond(world.t < self.e1_steps, self._e1_physics, self._arena_physics, data)
+        else:
+            data = self._arena_physics(data)
         front, inversions, armed = world.front, world.inversions, world.armed
         if self.rotation_limit:
             angle = data.qpos[jnp.asarray(self.swarm.turret_qpos)]
             front, inversions, armed = self.front_inversion(front, inversions, armed, angle)
         return self.advance(world, data, front, inversions, armed)
+
+    def _arena_physics(self, data: mjx.Data) -> mjx.Data:
+        """One control step of physics in the task's model (the arena, or the plane of ``"rule"``)."""
+        return stepping.substeps(self.mjx_model, data, self.n_substeps, self.solver_options)
+
+    def _e1_physics(self, data: mjx.Data) -> mjx.Data:
+        """One control step of e1 in :attr:`e1_mjx_model`; ``data`` (and the result) are the arena's."""
+        flat = self.e1_mjx_model
+        moved = stepping.substeps(flat, stepping.carry_state(data, mjx.make_data(flat)), self.n_substeps,
+                                  self.solver_options)  # fmt: skip
+        return stepping.carry_state(moved, data)
 
     def advance(self, world: HoleWorld, data: mjx.Data, front: Array, inversions: Array, armed: Array) -> HoleWorld:
         """The bookkeeping after the physics of one control step: falls, freezing, the e1 -> e2 switch."""

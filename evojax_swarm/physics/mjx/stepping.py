@@ -35,6 +35,7 @@ import numpy as np
 from mujoco import mjx
 
 __all__ = [
+    "carry_state",
     "SolverOptions",
     "FAST",
     "configure",
@@ -256,6 +257,22 @@ def jax_cholesky(enabled: bool = True):
 def without_sensors(mx: mjx.Model) -> mjx.Model:
     """``mx`` with the sensor stage disabled (``sensordata`` then keeps its last values)."""
     return mx.replace(opt=mx.opt.replace(disableflags=mx.opt.disableflags | mjx.DisableBit.SENSOR))
+
+
+def carry_state(src: mjx.Data, dst: mjx.Data) -> mjx.Data:
+    """``dst`` with every array of ``src`` that has its shape and dtype: the state of
+    ``src`` (qpos, qvel, act, ctrl, warm start, time, applied forces) and its body poses
+    and sensors, moved into the ``mjx.Data`` of another model of the same bodies and
+    joints (a model with other static geoms: another terrain). What differs in shape
+    (contacts, constraint rows, geom poses) stays as ``dst`` has it: ``mjx.step``
+    computes all of it anew from the state.
+    """
+    same = {}
+    for field in dataclasses.fields(src):
+        a, b = getattr(src, field.name), getattr(dst, field.name)
+        if isinstance(a, jax.Array) and (a.shape, a.dtype) == (b.shape, b.dtype):
+            same[field.name] = a
+    return dst.replace(**same)
 
 
 def substeps(

@@ -10,9 +10,9 @@ whose tops are the plane ``z = 0``, with nothing where a hole is or beyond an op
 border. An s-bot that drives over an edge loses the support of a wheel or a caster,
 hangs from the rigid links of its neighbours, tilts the chain, or falls, by the
 contact physics alone. Below the arena, ``drop`` metres down, is a plane: the floor
-of the room. The hole-avoidance task runs its first sub-epoch (coordinated motion
-"in a flat environment") on that plane, far below the arena, so that one compiled
-model holds both sub-epochs.
+of the room. (The hole-avoidance task runs its first sub-epoch, coordinated motion
+"in a flat environment", in a model without this terrain: on a plane, the arena's
+contact pairs would cost a step without ever touching.)
 
 How the floor is cut into boxes
 -------------------------------
