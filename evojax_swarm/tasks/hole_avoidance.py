@@ -118,9 +118,8 @@ Where the paper is silent (our assumptions)
   which model a control step runs is a ``lax.cond`` on the step index, which is the same
   for every world of a batch and so stays a conditional under ``vmap``. The motion is
   the same as on the room's floor below the arena, where e1 ran before
-  (tests/test_mjx_hole_avoidance.py, to 2e-4 m over 12 control steps), and an episode
-  runs 1.45x / 1.39x faster at a batch of 16 / 64 on the 2-core CPU, same run
-  (``benchmarks/results/hole_avoidance_physics/e1_model_speed.*``).
+  (tests/test_mjx_hole_avoidance.py, to 2e-4 m over 12 control steps); what it saves is
+  measured in ``benchmarks/results/hole_avoidance_physics/e1_model_speed.*``.
   (Before, the first observation of e1 read 0 on every ground sensor: the rays were cast
   from a reset ``mjx.Data`` whose body poses were not yet computed. Now e1 reads 1.)
 - *The drop, the sensor range and the fall depth* (30 cm, 5 cm, 3 cm) are ours; the paper
