@@ -143,10 +143,10 @@ def lattice(n: int, side: float, packing: float) -> np.ndarray:
     raise ValueError(f"cannot place {n} discs at packing {packing}")
 
 
-def active2d_system(n: int, packing: float, neighbours: str, seed: int = 0, capacity: int = 4):
+def active2d_system(n: int, packing: float, neighbours: str, seed: int = 0, capacity: int = 4, force_chunk=None):
     side = box_side(n, packing)
     walls = a.box_arena(side, side)
-    spec = a.make_spec(n, walls, neighbours=neighbours, capacity=capacity)
+    spec = a.make_spec(n, walls, neighbours=neighbours, capacity=capacity, force_chunk=force_chunk)
     kappa = np.where(np.arange(n) % 2 == 0, C.KAPPA_ALIGNER, C.KAPPA_FRONTER)
     params = a.make_params(a.make_bodies(n, kappa=kappa), walls=walls, dt=DT, k_rep=K_REP, k_wall=K_REP)
     world = a.init_world(jax.random.key(seed), spec, params, lattice(n, side, packing))
@@ -204,23 +204,35 @@ def time_interleaved(cases: list[Case], repeats: int) -> None:
             c.best = min(c.best, dt)
 
 
+def _force_chunk(arg: str, n: int):
+    """``--force-chunks`` value -> the spec's ``force_chunk``: None, n, or a number (at most n)."""
+    if arg == "default":
+        return None
+    if arg == "all":
+        return n
+    return min(int(arg), n)
+
+
 def steps_for(work: float, agents: int, lo: int = 10, hi: int = 4000) -> int:
     return int(np.clip(round(work / agents), lo, hi))
 
 
-def active2d_case(n, batch, neighbours, packing, rng, work, capacity=4, force_pass="windowed") -> Case:
+def active2d_case(n, batch, neighbours, packing, rng, work, capacity=4, force_pass="windowed",
+                  force_chunk=None) -> Case:
     """active2d's rollout of one (N, batch). With ``capacity`` below the default 4, the
     grid starts at that capacity and, like jax-md's neighbour list, is rebuilt one larger
     (outside jit) until the timed rollout does not overflow. ``force_pass``: the grid's
-    ``forces.DEFAULT_FORCE_PASS`` while this case is traced."""
+    ``forces.DEFAULT_FORCE_PASS`` while this case is traced; ``force_chunk``: the spec's
+    ``force_chunk`` (None: the library's default)."""
     from evojax_swarm.physics.active2d import forces
 
     before = forces.DEFAULT_FORCE_PASS
     forces.DEFAULT_FORCE_PASS = force_pass
     try:
         for cap in range(capacity, 65):
-            case = _active2d_case(n, batch, neighbours, packing, rng, work, cap)
+            case = _active2d_case(n, batch, neighbours, packing, rng, work, cap, force_chunk)
             case.extra["force_pass"] = force_pass
+            case.extra["force_chunk"] = "default" if force_chunk is None else force_chunk
             if neighbours != "grid" or not case.check(jax.block_until_ready(case.compiled(*case.args)))["overflow"]:
                 return case
         return case
@@ -228,8 +240,8 @@ def active2d_case(n, batch, neighbours, packing, rng, work, capacity=4, force_pa
         forces.DEFAULT_FORCE_PASS = before
 
 
-def _active2d_case(n, batch, neighbours, packing, rng, work, capacity) -> Case:
-    world, params = active2d_system(n, packing, neighbours, capacity=capacity)
+def _active2d_case(n, batch, neighbours, packing, rng, work, capacity, force_chunk=None) -> Case:
+    world, params = active2d_system(n, packing, neighbours, capacity=capacity, force_chunk=force_chunk)
     n_steps = steps_for(work, n * batch)
 
     def check(final):
@@ -529,6 +541,9 @@ def main(argv=None) -> int:
                    help="largest batch jax-md is also run under vmap (its list rebuilds every step there)")
     p.add_argument("--force-passes", nargs="+", choices=("windowed", "fused"), default=None,
                    help="active2d grid force passes to time (default: windowed on CPU, both elsewhere)")
+    p.add_argument("--force-chunks", nargs="+", default=["default"],
+                   help="active2d spec force_chunk values to time: default (the library's), all (every "
+                        "disc of a swarm at once) or a number of discs")
     p.add_argument("--capacity", type=int, default=4,
                    help="active2d grid capacity to start from (grown by one on overflow, as jax-md reallocates)")
     p.add_argument("--jax-md-settings", nargs="+", default=list(JAX_MD_SETTINGS),
@@ -555,6 +570,9 @@ def main(argv=None) -> int:
         print(table(lines, summary))
         return 0
 
+    for c in args.force_chunks:
+        if c not in ("default", "all") and not (c.isdigit() and int(c) >= 1):
+            p.error(f"--force-chunks: expected default, all or a positive number, got {c!r}")
     info = device_info()
     cpu = info["backend"] == "cpu"
     work = args.work or (3e6 if cpu else 4e8)
@@ -605,8 +623,9 @@ def main(argv=None) -> int:
 
         if "grid" in args.impls:
             for fp in args.force_passes or (["windowed"] if cpu else ["windowed", "fused"]):
-                attempt("active2d-grid", lambda: active2d_case(n, batch, "grid", args.packing, args.rng, work,
-                                                               args.capacity, fp))  # fmt: skip
+                for chunk in dict.fromkeys(_force_chunk(c, n) for c in args.force_chunks):
+                    attempt("active2d-grid", lambda: active2d_case(n, batch, "grid", args.packing, args.rng, work,
+                                                                   args.capacity, fp, chunk))  # fmt: skip
         if "dense" in args.impls and batch == 1:
             if n <= dense_max and 16 * n * n * 4 < 0.5 * mem:
                 dense_work = work * min(1.0, 256 / n)  # all pairs: cost grows as N^2
@@ -662,7 +681,9 @@ def _get(lines, impl, n, batch, mode=None):
 
 
 def goals(lines) -> dict:
-    grid1 = {r["n_agents"]: r for r in lines if r.get("impl") == "active2d-grid" and r.get("batch") == 1 and "run_s" in r}
+    sizes = {r["n_agents"] for r in lines if r.get("impl") == "active2d-grid" and r.get("batch") == 1 and "run_s" in r}
+    grid1 = {n: _get(lines, "active2d-grid", n, 1) for n in sizes}
+    grid1 = {n: r for n, r in grid1.items() if r}
     span = sorted(n for n in grid1 if 512 <= n <= 8192)
     out = {}
     if len(span) >= 2:
@@ -672,15 +693,14 @@ def goals(lines) -> dict:
         out["cost_growth_512_8192"] = max(costs) / costs[0]
         out["cost_max_over_min_512_8192"] = max(costs) / min(costs)
         out["flatness_goal_met"] = out["cost_growth_512_8192"] <= 1.3
-    batched = {r["n_agents"]: r for r in lines if r.get("impl") == "active2d-grid" and r.get("batch") == 64 and "run_s" in r}
-    if 512 in batched and 8192 in batched:
+    batched = {n: _get(lines, "active2d-grid", n, 64) for n in (512, 8192)}
+    if batched[512] and batched[8192]:
         out["cost_ratio_64x8192_over_64x512"] = batched[8192]["ns_per_agent_step"] / batched[512]["ns_per_agent_step"]
     speedups = {}
-    for r in lines:
-        if r.get("impl") == "active2d-grid" and "run_s" in r:
-            md = _get(lines, "jax-md-brownian", r["n_agents"], r["batch"])
-            if md:
-                speedups[f"{r['batch']}x{r['n_agents']}"] = r["agent_steps_per_s"] / md["agent_steps_per_s"]
+    for b, n in sorted({(r["batch"], r["n_agents"]) for r in lines if r.get("impl") == "active2d-grid" and "run_s" in r}):
+        grid, md = _get(lines, "active2d-grid", n, b), _get(lines, "jax-md-brownian", n, b)
+        if grid and md:  # the fastest of each (force passes and chunks; modes and formats)
+            speedups[f"{b}x{n}"] = grid["agent_steps_per_s"] / md["agent_steps_per_s"]
     if speedups:
         out["speedup_vs_jax_md"] = speedups
         out["speedup_min"] = min(speedups.values())

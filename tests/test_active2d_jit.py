@@ -1,6 +1,8 @@
 """The jitted paths: traced once across calls, vmapped over batches of worlds,
 deterministic in the key, recording every k steps; the PNG renderer."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -134,3 +136,50 @@ def test_render_writes_a_png(tmp_path):
     out = render(tmp_path / "snap.png", world, params, trajectory=frames.position, title="test")
     data = (tmp_path / "snap.png").read_bytes()
     assert out == tmp_path / "snap.png" and data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+
+
+def test_translational_noise_is_drawn_only_when_the_params_have_one():
+    """``trans_diffusion=None`` (the default) draws no translational normals (the jaxpr has
+    one normal draw fewer) and moves no disc; a number, even 0, draws them; D_t > 0 moves
+    a passive, isolated disc with the variance 2 D_t t per axis."""
+    n, walls = 256, a.box_arena(100.0, 100.0)
+    spec = a.make_spec(n, walls, run_and_tumble=False)
+    pos = a.hex_positions(n, 6 * R)
+    bodies = a.make_bodies(n, active=False)
+    key = jax.random.key(0)
+
+    def moved(trans):
+        params = a.make_params(bodies, walls=walls, trans_diffusion=trans)
+        world = a.init_world(jax.random.key(1), spec, params, pos)
+        end, _ = ROLLOUT(key, world, params, n_steps=N_STEPS)
+        return np.asarray(end.position - world.position), params, world
+
+    def n_draws(params, world):
+        text = str(jax.make_jaxpr(a.step)(key, world, params))
+        return text.count("random_bits")
+
+    still, p_none, w_none = moved(None)
+    assert p_none.trans_diffusion is None
+    np.testing.assert_array_equal(still, 0.0)
+    zero, p_zero, w_zero = moved(0.0)
+    np.testing.assert_array_equal(zero, 0.0)
+    assert n_draws(p_zero, w_zero) == n_draws(p_none, w_none) + 1
+    d_t = 1e-4
+    shift, _, _ = moved(d_t)
+    var = np.var(shift, axis=0)  # per axis, over 256 discs
+    expected = 2 * d_t * N_STEPS * 0.01
+    assert np.all(np.abs(var / expected - 1) < 0.3), var / expected
+
+
+def test_force_chunk_changes_only_the_chunking():
+    """``Spec.force_chunk`` is the grid force pass's chunk: every disc at once and chunks
+    of 16 give the same rollout (to float tolerance); a chunk below 1 is refused."""
+    world, params = _setup()
+    whole = struct.replace(world, spec=dataclasses.replace(world.spec, force_chunk=N))
+    chunked = struct.replace(world, spec=dataclasses.replace(world.spec, force_chunk=16))
+    w1, _ = ROLLOUT(jax.random.key(3), whole, params, n_steps=N_STEPS)
+    w2, _ = ROLLOUT(jax.random.key(3), chunked, params, n_steps=N_STEPS)
+    assert float(jnp.abs(w1.contact_force).max()) > 0  # the discs did touch
+    np.testing.assert_allclose(np.asarray(w1.position), np.asarray(w2.position), atol=1e-5)
+    with pytest.raises(ValueError, match="force_chunk"):
+        a.make_spec(N, WALLS, force_chunk=0)

@@ -92,7 +92,9 @@ def contact_forces(world: World, params: Params) -> tuple[Array, Array]:
     spec, b = world.spec, params.bodies
     in_play = ~world.fallen
     if spec.neighbours == "grid":
-        pairs, overflow = grid_contact_forces(spec.grid, world.position, b.radius, in_play, params.k_rep)
+        pairs, overflow = grid_contact_forces(
+            spec.grid, world.position, b.radius, in_play, params.k_rep, batch_size=spec.force_chunk
+        )
     elif spec.neighbours == "dense":
         pairs = dense_contact_forces(world.position, b.radius, in_play, params.k_rep)
         overflow = jnp.asarray(False)
@@ -150,7 +152,7 @@ def _run_and_tumble(bits, world: World, params: Params):
 
 
 def _advance(key: Array, world: World, params: Params, corrector: bool) -> World:
-    k_noise, k_rt = jax.random.split(key)
+    k_rot, k_rt, k_trans = jax.random.split(key, 3)
     n, dt = world.spec.n_agents, params.dt
     b = params.bodies
 
@@ -159,9 +161,13 @@ def _advance(key: Array, world: World, params: Params, corrector: bool) -> World
     v, omega = velocities(world, params, force)
 
     in_play = ~world.fallen
-    xi = jax.random.normal(k_noise, (n, 3))  # one draw: rotational, then translational
-    rot_noise = jnp.sqrt(2.0 * b.rot_diffusion * dt) * xi[:, 0]
-    trans_noise = jnp.sqrt(2.0 * params.trans_diffusion * dt) * xi[:, 1:]
+    # Normals are most of a step's cost on a CPU: the translational ones are drawn only
+    # when the params have a translational noise at all (benchmarks/results/NOTES.md).
+    rot_noise = jnp.sqrt(2.0 * b.rot_diffusion * dt) * jax.random.normal(k_rot, (n,))
+    if params.trans_diffusion is None:
+        trans_noise = jnp.zeros((), world.position.dtype)
+    else:
+        trans_noise = jnp.sqrt(2.0 * params.trans_diffusion * dt) * jax.random.normal(k_trans, (n, 2))
     if corrector:
         # Heun: drift averaged over the start and the Euler-predicted end (additive noise,
         # so the same increments enter both); the pivot state is that of the step's start

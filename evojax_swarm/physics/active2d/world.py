@@ -24,7 +24,8 @@ Choice of defaults (the paper gives no simulation constants beyond Table 1):
   Stiffer discs need a proportionally smaller ``dt``;
 * ``rot_diffusion = 0.01 rad^2/s``: the robots' free runs are ballistic across the
   150-cm arena (Fig. 2D), so ``v0 / D_r`` must exceed ~1.5 m; here it is 5 m;
-* ``trans_diffusion = 0``;
+* ``trans_diffusion = None``: no translational noise, and none drawn (a number, even
+  0, draws the two normals per disc and step it needs);
 * ``stopped_mobility = 1``: a robot with its motors off is the same disc with the same
   contacts and mobility, only without propulsion (the paper does not say how easily a
   switched-off Kilobot slides when pushed).
@@ -78,6 +79,11 @@ class Spec:
     run_and_tumble: active discs alternate runs and in-place pivots.
     durations: law of run and tumble durations, "exponential" (mean tau_run and
       tau_tumble, memoryless; the default) or "fixed" (exactly tau_run, tau_tumble).
+    force_chunk: discs whose grid forces are evaluated at a time (the ``batch_size`` of
+      :func:`~.forces.grid_contact_forces`); None, the default, is 512 on CPU and all
+      discs elsewhere. On a 2-core CPU all discs at once is 10-25 % faster for one
+      swarm or a few, and chunks of 512 are 10-50 % faster for 16 vmapped swarms of
+      8192 (``benchmarks/results/NOTES.md``): set it to ``n_agents`` for lone swarms.
     """
 
     n_agents: int
@@ -85,6 +91,7 @@ class Spec:
     neighbours: str = "grid"
     run_and_tumble: bool = True
     durations: str = "exponential"
+    force_chunk: int | None = None
 
     def __post_init__(self):
         if self.n_agents < 1:
@@ -93,6 +100,8 @@ class Spec:
             raise ValueError(f"neighbours must be one of {NEIGHBOURS}, got {self.neighbours!r}")
         if self.durations not in DURATIONS:
             raise ValueError(f"durations must be one of {DURATIONS}, got {self.durations!r}")
+        if self.force_chunk is not None and self.force_chunk < 1:
+            raise ValueError(f"force_chunk must be >= 1 or None, got {self.force_chunk}")
 
 
 def make_spec(
@@ -104,6 +113,7 @@ def make_spec(
     neighbours: str = "grid",
     run_and_tumble: bool = True,
     durations: str = "exponential",
+    force_chunk: int | None = None,
 ) -> Spec:
     """A spec whose grid covers ``region``: a :class:`Shapes` with containers (the
     arena; its bounding box plus one radius is used) or ``(lower, upper)`` corners.
@@ -120,7 +130,7 @@ def make_spec(
     else:
         lower, upper = region
     grid = CellGrid.covering(lower, upper, 2.0 * max_radius, capacity)
-    return Spec(n_agents, grid, neighbours, run_and_tumble, durations)
+    return Spec(n_agents, grid, neighbours, run_and_tumble, durations, force_chunk)
 
 
 @struct.dataclass
@@ -173,7 +183,8 @@ class Params:
     bodies: per-disc :class:`Bodies`; walls: :class:`Shapes` that push;
     holes: :class:`Shapes` that swallow; light: :class:`Light`.
     dt: time step (s); k_rep: disc-disc stiffness (N/m); k_wall: wall stiffness
-    (N/m); trans_diffusion: D_t (m^2/s); body_force: f32[2] or f32[n, 2], external
+    (N/m); trans_diffusion: D_t (m^2/s), or None for none (then no draw; the
+    structure, not the value, decides, so ``None`` is static under ``jit``); body_force: f32[2] or f32[n, 2], external
     force on every disc (N), e.g. ``m g sin(phi)`` down an incline;
     tau_run, tau_tumble: mean durations (s); pivot_rate: tumble turning rate (rad/s);
     pivot_reversal_rate: rate (1/s) at which a tumbling disc reverses its pivot
@@ -191,7 +202,7 @@ class Params:
     dt: Array
     k_rep: Array
     k_wall: Array
-    trans_diffusion: Array
+    trans_diffusion: Array | None
     body_force: Array
     tau_run: Array
     tau_tumble: Array
@@ -209,7 +220,7 @@ def make_params(
     dt=0.01,
     k_rep=25.0,
     k_wall=25.0,
-    trans_diffusion=0.0,
+    trans_diffusion=None,
     body_force=(0.0, 0.0),
     tau_run=C.TAU_RUN,
     tau_tumble=C.TAU_TUMBLE,
@@ -227,7 +238,7 @@ def make_params(
         dt=f(dt),
         k_rep=f(k_rep),
         k_wall=f(k_wall),
-        trans_diffusion=f(trans_diffusion),
+        trans_diffusion=None if trans_diffusion is None else f(trans_diffusion),
         body_force=f(body_force),
         tau_run=f(tau_run),
         tau_tumble=f(tau_tumble),
