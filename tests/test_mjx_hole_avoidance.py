@@ -89,9 +89,15 @@ def test_registered_with_the_paper_structure(task):
         ({"ground_sensor_angles": ()}, "at least one sensor"),
         ({"hole_offset": 0.4}, "does not fit"),
         ({"heterogeneous": True}, "clones one genome"),
+        ({"fall_rule": "centroid"}, "needs room_floor"),
+        ({"room_floor": True, "drop": 0.1}, "drop"),
     ]:
         with pytest.raises(ValueError, match=match):
             HoleAvoidance(**bad)
+    # Without the room's floor the arena model has one geom fewer, and any drop will do.
+    HoleAvoidance(drop=0.1)
+    with_room = HoleAvoidance(room_floor=True, fall_rule="centroid")
+    assert HoleAvoidance().swarm.model.ngeom == with_room.swarm.model.ngeom - 1
 
 
 def test_scenario_is_the_papers_ga():
@@ -124,7 +130,7 @@ def test_ground_sensors_see_holes_in_the_right_sensor(task, pose_data, start, ob
     expected = np.ones((4, 4))
     expected[3, 3] = 0.0
     np.testing.assert_array_equal(ground, expected)
-    # In e1 the s-bots run on the room's floor, drop below the arena: flat everywhere.
+    # In e1 (flat ground) every sensor reads 1, wherever the chain is (here below the arena).
     e1 = line_qpos(task, x3 - 1.5 * SPACING, 0.28)
     e1 = e1.at[int(task.swarm.root_qpos[0]) + 2].add(-task.drop)
     ground = np.asarray(observe(jax.random.key(1), e2_world(task, start, pose_data(e1), t=3)))[:, :4]
@@ -337,8 +343,9 @@ def test_pictures_split_the_sub_epochs(tmp_path, monkeypatch):
 @pytest.mark.extended
 def test_e1_runs_in_its_own_model_as_under_the_arena_and_stays_a_conditional(task):
     """e1 steps the flat model (no arena geoms); the same control steps in the arena model
-    with the chain on the room's floor, ``drop`` below the arena (where e1 ran before),
-    give the same motion: the arena's contact pairs carry no force there. Under ``vmap``
+    with the room's floor (``room_floor``) and the chain on it, ``drop`` below the arena
+    (where e1 ran before), give the same motion: the arena's contact pairs carry no force
+    there. Under ``vmap``
     the choice of model stays a ``cond`` (the step index is the same for every world)."""
     from mujoco import mjx
 
@@ -357,10 +364,12 @@ def test_e1_runs_in_its_own_model_as_under_the_arena_and_stays_a_conditional(tas
     def in_e1(data):
         return task._e1_physics(data)
 
-    def under_the_arena(data):
-        return stepping.substeps(task.mjx_model, data, task.n_substeps, task.solver_options)
+    with_room = dataclasses.replace(task, room_floor=True)
 
-    d0 = mjx.make_data(task.mjx_model).replace(qpos=qpos)
+    def under_the_arena(data):
+        return stepping.substeps(with_room.mjx_model, data, task.n_substeps, task.solver_options)
+
+    d0 = mjx.make_data(with_room.mjx_model).replace(qpos=qpos)
     ours = np.asarray(jax.jit(lambda d: drive(in_e1, d))(d0))
     below = np.array(jax.jit(lambda d: drive(under_the_arena, d))(d0.replace(qpos=qpos.at[z].add(-task.drop))))
     below[:, z] += task.drop

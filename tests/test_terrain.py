@@ -129,6 +129,10 @@ def test_a_chain_hangs_from_its_links_then_falls_over_the_border(drive_off):
         # It tips once its centroid is past the edge, within a few centimetres.
         assert 1.45 < xy[first, 0] < 1.6, xy[first, 0]
         assert abs(xy[first, 1]) < 0.01
+        # The fall is detected (and the task's world frozen) long before anything could
+        # reach the room's floor, which the task leaves out of the physics (room_floor =
+        # False): the lowest chassis is less than a third of the way down.
+        assert rest - z[first].min() < task.drop / 3, rest - z[first].min()
     # MJX with the pruned broad phase and C MuJoCo with every pair fall at the same step
     # (within one control step) and agree on the way there.
     f_mjx = int(np.argmax(np.any(z_mjx < rest - task.fall_depth, axis=1)))

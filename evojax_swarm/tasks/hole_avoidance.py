@@ -35,7 +35,8 @@ What the paper fixes, and where it is here
   open borders" is the same arena with ``hole_size = 0``).
 - The holes are real (``hole_model = "physics"``, the default): the arena is a floor
   of 9 static boxes (:mod:`evojax_swarm.physics.mjx.terrain`) with nothing over a hole
-  or beyond the open border, and ``drop`` = 30 cm below it the room's floor. An
+  or beyond the open border (below it, ``drop`` = 30 cm down, the room's floor with
+  ``room_floor = true``; by default it is left out, see *The drop* below). An
   s-bot that drives over an edge loses a wheel's or a caster's support and is held by
   the rigid links ("rigid connections serve as support for those s-bots that are
   suspended over the gap"), or the chain tips and falls, by the contact physics alone;
@@ -124,6 +125,14 @@ Where the paper is silent (our assumptions)
   from a reset ``mjx.Data`` whose body poses were not yet computed. Now e1 reads 1.)
 - *The drop, the sensor range and the fall depth* (30 cm, 5 cm, 3 cm) are ours; the paper
   gives none. Any drop deeper than the sensor range and an s-bot's height reads the same.
+  The room's floor itself is not modelled by default (``room_floor = false``): with
+  ``fall_rule = "height"`` the world freezes once a chassis is 3 cm down, and from rest
+  a free fall needs 0.25 s to fall 30 cm but reaches 3 cm in 0.08 s, so the fall is
+  detected at least a control step before the floor could be touched (checked in
+  tests/test_terrain.py: at the detected fall the lowest chassis is ~25 cm above it);
+  the plane's 16 sphere-plane contact slots, of 80, would cost every e2 step for
+  nothing (timing in ``benchmarks/results/hole_avoidance_physics/``). ``room_floor =
+  true`` puts it back (other fall rules need it).
 - *Ground sensor noise* (5%, uniform) mirrors the traction sensor's; the paper
   gives none. Traction saturation and noise are the coordinated-motion ones.
 - *Epochs.* M = 5 epochs per genotype, stated by the paper; post-evaluation over
@@ -243,7 +252,8 @@ class HoleAvoidance(CoordinatedMotion):
     ground_sensor_angles: tuple[float, ...] = (45.0, 135.0, 225.0, 315.0)  # degrees, chassis frame
     ground_noise: float = 0.05  # uniform, fraction of full scale
     hole_model: str = "physics"  # "physics": an arena of boxes over a drop; "rule": a flat plane, holes as geometry
-    drop: float = 0.3  # m: depth of the room's floor below the arena (physics), where a falling s-bot would land
+    drop: float = 0.3  # m: depth of the room's floor below the arena (physics, room_floor), where a falling s-bot would land
+    room_floor: bool = False  # physics: model the room's floor (never reached before a fall freezes the world)
     ground_sensor_range: float = 0.05  # m along the ray: the IR sensor sees a floor this close (physics)
     fall_depth: float = 0.03  # m: fallen once a chassis is this far below its rest height (fall_rule "height")
     fall_rule: str = "height"
@@ -293,7 +303,10 @@ class HoleAvoidance(CoordinatedMotion):
             raise ValueError("ground_sensor_range and fall_depth must be > 0")
         if (self.walls or self.obstacles) and self.hole_model != "physics":
             raise ValueError('walls and obstacles need hole_model = "physics"')
-        if self.hole_model == "physics" and self.drop <= 0.15:
+        if self.hole_model == "physics" and not self.room_floor and self.fall_rule != "height":
+            raise ValueError(f'fall_rule {self.fall_rule!r} on physics holes needs room_floor = true (only "height" '
+                             "is sure to freeze the world before a falling s-bot could reach the room's floor)")
+        if self.hole_model == "physics" and self.room_floor and self.drop <= 0.15:
             raise ValueError(f"drop must be > 0.15 m (deeper than an s-bot is tall, beyond the ground sensors), got {self.drop}")
         if self.arena_size <= 0 or self.zone_size <= 0:
             raise ValueError("arena_size and zone_size must be > 0")
@@ -324,7 +337,7 @@ class HoleAvoidance(CoordinatedMotion):
         if self.hole_model != "physics":
             return None
         return terrain.hole_arena(self.arena_size, self.hole_size, self.hole_offset, self.drop, self.geometry.friction,
-                                  self.walls, self.obstacles)  # fmt: skip
+                                  self.walls, self.obstacles, room_floor=self.room_floor)  # fmt: skip
 
     @property
     def swarm(self) -> formations_lib.SwarmModel:

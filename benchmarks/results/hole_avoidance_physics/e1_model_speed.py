@@ -39,7 +39,8 @@ def main(batches):
         thetas = jnp.asarray(rng.uniform(-10, 10, (batch, 1, HoleAvoidance().dim)), jnp.float32)
         keys = jax.random.split(jax.random.key(5), batch)
         runs = {}
-        for name, task in (("e1_own_model", HoleAvoidance()), ("e1_under_the_arena", UnderTheArena())):
+        # both with the room's floor, which the baseline's e1 runs on (the task's default leaves it out)
+        for name, task in (("e1_own_model", HoleAvoidance(room_floor=True)), ("e1_under_the_arena", UnderTheArena(room_floor=True))):
             f = jax.jit(jax.vmap(task.evaluate))
             t0 = time.perf_counter()
             f = f.lower(keys, thetas).compile()

@@ -10,9 +10,10 @@ whose tops are the plane ``z = 0``, with nothing where a hole is or beyond an op
 border. An s-bot that drives over an edge loses the support of a wheel or a caster,
 hangs from the rigid links of its neighbours, tilts the chain, or falls, by the
 contact physics alone. Below the arena, ``drop`` metres down, is a plane: the floor
-of the room. (The hole-avoidance task runs its first sub-epoch, coordinated motion
-"in a flat environment", in a model without this terrain: on a plane, the arena's
-contact pairs would cost a step without ever touching.)
+of the room (optional: a task whose world freezes at a fall never reaches it). (The
+hole-avoidance task runs its first sub-epoch, coordinated motion "in a flat
+environment", in a model without this terrain: on a plane, the arena's contact pairs
+would cost a step without ever touching.)
 
 How the floor is cut into boxes
 -------------------------------
@@ -94,16 +95,20 @@ class Terrain:
     """Static geometry under and around a swarm-bot (hashable: it keys the model cache).
 
     ``floor``: rectangles of the arena floor (top at ``z = 0``, ``thickness`` thick);
-    ``drop``: depth of the room's floor below the arena (a plane). Empty ``floor``
-    means no arena: the plane at ``z = 0`` is the only floor. ``walls``: around the
-    arena's border; ``cylinders``: obstacles standing on the floor. Both touch the
-    s-bots' turrets only (collision bit 2): MJX has no cylinder-box collision, so a wall
-    is a horizontal capsule at turret height along each side (capsule-cylinder is
-    supported), ``obstacle_height`` tall at most.
+    ``drop``: depth of the room's floor below the arena (a plane); ``room_floor =
+    False`` leaves that plane out (an s-bot over a hole then falls for ever: for a task
+    whose world freezes at a fall, long before the plane could be reached, it is 16 of
+    the 80 contact slots of every step, never touched). Empty ``floor`` means no arena:
+    the plane at ``z = 0`` is the only floor (``room_floor`` is then ignored).
+    ``walls``: around the arena's border; ``cylinders``: obstacles standing on the
+    floor. Both touch the s-bots' turrets only (collision bit 2): MJX has no
+    cylinder-box collision, so a wall is a horizontal capsule at turret height along
+    each side (capsule-cylinder is supported), ``obstacle_height`` tall at most.
     """
 
     floor: tuple[Rect, ...] = ()
     drop: float = 0.3
+    room_floor: bool = True
     thickness: float = 0.05
     friction: float = 0.6
     walls: bool = False  # §4, Fig. 3b: "walls surrounding the arena"
@@ -116,7 +121,7 @@ class Terrain:
         return self.walls or bool(self.cylinders)
 
     def __post_init__(self):
-        if self.floor and self.drop <= self.thickness + 0.1:
+        if self.floor and self.room_floor and self.drop <= self.thickness + 0.1:
             raise ValueError(f"drop {self.drop} m must clear the arena's thickness and an s-bot below it")
 
     @property
@@ -136,7 +141,9 @@ class Terrain:
     def worldbody_xml(self) -> str:
         """MJCF geoms of the terrain (for ``<worldbody>``); collision bit 1 (the ground)."""
         f = f'friction="{self.friction:.6g} 0.005 0.0001" condim="3" contype="1" conaffinity="0" group="{TERRAIN_GROUP}"'
-        out = [f'    <geom name="floor" type="plane" pos="0 0 {self.floor_z:.6g}" size="0 0 0.05" {f} material="room"/>\n']
+        out = []
+        if self.room_floor or not self.floor:
+            out.append(f'    <geom name="floor" type="plane" pos="0 0 {self.floor_z:.6g}" size="0 0 0.05" {f} material="room"/>\n')
         t = self.thickness / 2
         for i, (x0, y0, x1, y1) in enumerate(self.floor):
             out.append(
@@ -173,15 +180,16 @@ def hole_arena(
     friction: float = 0.6,
     walls: bool = False,
     cylinders: tuple[tuple[float, float, float], ...] = (),
+    room_floor: bool = True,
 ) -> Terrain:
     """The hole-avoidance arena: a square of ``arena_size`` with 4 square holes of
     ``hole_size`` centred at (±hole_offset, ±hole_offset); open borders unless ``walls``;
-    ``cylinders`` (x, y, radius) stand on it."""
+    ``cylinders`` (x, y, radius) stand on it; ``room_floor``: the plane ``drop`` below."""
     if arena_size <= 0 or hole_size < 0:
         raise ValueError("arena_size must be > 0 and hole_size >= 0")
     holes = _holes(arena_size, hole_size, hole_offset)
     return Terrain(floor=floor_rectangles(arena_size, holes), drop=drop, friction=friction, walls=walls,
-                   cylinders=tuple(tuple(float(v) for v in c) for c in cylinders))
+                   cylinders=tuple(tuple(float(v) for v in c) for c in cylinders), room_floor=room_floor)
 
 
 def ray_down(m: mjx.Model, d: mjx.Data, points: jax.Array, frames: jax.Array, max_range: float) -> jax.Array:
