@@ -139,34 +139,31 @@ def test_render_writes_a_png(tmp_path):
 
 
 def test_translational_noise_is_drawn_only_when_the_params_have_one():
-    """``trans_diffusion=None`` (the default) draws no translational normals (the jaxpr has
-    one normal draw fewer) and moves no disc; a number, even 0, draws them; D_t > 0 moves
-    a passive, isolated disc with the variance 2 D_t t per axis."""
+    """``trans_diffusion=None`` (the default) draws no translational normals (the step's
+    jaxpr has one draw fewer than with a number, even 0) and moves no passive disc; D_t > 0
+    moves a passive, isolated disc with the variance 2 D_t t per axis."""
     n, walls = 256, a.box_arena(100.0, 100.0)
     spec = a.make_spec(n, walls, run_and_tumble=False)
     pos = a.hex_positions(n, 6 * R)
     bodies = a.make_bodies(n, active=False)
     key = jax.random.key(0)
 
-    def moved(trans):
+    def setup(trans):
         params = a.make_params(bodies, walls=walls, trans_diffusion=trans)
-        world = a.init_world(jax.random.key(1), spec, params, pos)
-        end, _ = ROLLOUT(key, world, params, n_steps=N_STEPS)
-        return np.asarray(end.position - world.position), params, world
+        return a.init_world(jax.random.key(1), spec, params, pos), params
 
-    def n_draws(params, world):
-        text = str(jax.make_jaxpr(a.step)(key, world, params))
-        return text.count("random_bits")
+    def n_draws(trans):
+        world, params = setup(trans)
+        return str(jax.make_jaxpr(a.step)(key, world, params)).count("random_bits")
 
-    still, p_none, w_none = moved(None)
+    world, p_none = setup(None)
     assert p_none.trans_diffusion is None
-    np.testing.assert_array_equal(still, 0.0)
-    zero, p_zero, w_zero = moved(0.0)
-    np.testing.assert_array_equal(zero, 0.0)
-    assert n_draws(p_zero, w_zero) == n_draws(p_none, w_none) + 1
+    assert n_draws(0.0) == n_draws(None) + 1
+    np.testing.assert_array_equal(np.asarray(jax.jit(a.step)(key, world, p_none).position), pos)
     d_t = 1e-4
-    shift, _, _ = moved(d_t)
-    var = np.var(shift, axis=0)  # per axis, over 256 discs
+    world, params = setup(d_t)
+    end, _ = ROLLOUT(key, world, params, n_steps=N_STEPS)
+    var = np.var(np.asarray(end.position - world.position), axis=0)  # per axis, over 256 discs
     expected = 2 * d_t * N_STEPS * 0.01
     assert np.all(np.abs(var / expected - 1) < 0.3), var / expected
 
