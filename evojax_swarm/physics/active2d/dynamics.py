@@ -161,8 +161,8 @@ def _advance(key: Array, world: World, params: Params, corrector: bool) -> World
     v, omega = velocities(world, params, force)
 
     in_play = ~world.fallen
-    # Normals are most of a step's cost on a CPU: the translational ones are drawn only
-    # when the params have a translational noise at all (benchmarks/results/NOTES.md).
+    # Normals are costly on a CPU (benchmarks/results/NOTES.md): the translational ones
+    # are drawn only when the params have a translational noise at all.
     rot_noise = jnp.sqrt(2.0 * b.rot_diffusion * dt) * jax.random.normal(k_rot, (n,))
     if params.trans_diffusion is None:
         trans_noise = jnp.zeros((), world.position.dtype)

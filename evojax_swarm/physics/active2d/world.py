@@ -81,9 +81,9 @@ class Spec:
       tau_tumble, memoryless; the default) or "fixed" (exactly tau_run, tau_tumble).
     force_chunk: discs whose grid forces are evaluated at a time (the ``batch_size`` of
       :func:`~.forces.grid_contact_forces`); None, the default, is 512 on CPU and all
-      discs elsewhere. On a 2-core CPU all discs at once is 10-25 % faster for one
-      swarm or a few, and chunks of 512 are 10-50 % faster for 16 vmapped swarms of
-      8192 (``benchmarks/results/NOTES.md``): set it to ``n_agents`` for lone swarms.
+      discs elsewhere. Small chunks keep a large vmapped batch's temporaries in cache;
+      a lone swarm on a CPU may run faster with ``n_agents`` (measurements:
+      ``benchmarks/results/NOTES.md``).
     """
 
     n_agents: int
@@ -184,8 +184,9 @@ class Params:
     holes: :class:`Shapes` that swallow; light: :class:`Light`.
     dt: time step (s); k_rep: disc-disc stiffness (N/m); k_wall: wall stiffness
     (N/m); trans_diffusion: D_t (m^2/s), or None for none (then no draw; the
-    structure, not the value, decides, so ``None`` is static under ``jit``); body_force: f32[2] or f32[n, 2], external
-    force on every disc (N), e.g. ``m g sin(phi)`` down an incline;
+    structure, not the value, decides, so ``None`` is static under ``jit``);
+    body_force: f32[2] or f32[n, 2], external force on every disc (N), e.g.
+    ``m g sin(phi)`` down an incline;
     tau_run, tau_tumble: mean durations (s); pivot_rate: tumble turning rate (rad/s);
     pivot_reversal_rate: rate (1/s) at which a tumbling disc reverses its pivot
     direction (0: one direction per tumble, the model before the calibration of
