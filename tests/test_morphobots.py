@@ -137,9 +137,9 @@ def _swarm(communication, inherit=False):
     spec, params = phototaxis_system(4, "fronter", neighbours="grid")
     pos = np.array([[0.0, 0.0], [0.05, 0.0], [0.25, 0.0], [0.25, 0.069]], np.float32)
     world = a.init_world(jax.random.key(0), spec, params, pos)
-    lspec = sl.make_learning_spec(spec, communication=communication, inherit_reward=inherit)
+    lspec = sl.make_learning_spec(spec, communication=communication)
     weights = jnp.array([[0.1, 0.1], [0.2, 0.2], [0.3, 0.3], [0.4, 0.4]])
-    swarm = sl.init_swarm(jax.random.key(1), world, lspec, weights)
+    swarm = sl.init_swarm(jax.random.key(1), world, lspec, weights, sl.LearningRule.make(inherit_reward=inherit))
     return struct.replace(swarm, reward=jnp.array([0.2, 0.8, 0.9, 0.1]), samples=jnp.array([5.0, 6.0, 7.0, 8.0]))
 
 
@@ -173,7 +173,7 @@ def test_equal_rewards_and_distance_beyond_range_change_nothing():
 def test_reward_is_the_mean_of_the_light_samples_then_a_running_mean():
     """Eq. 6: rho = (1/M) sum P_k over the first M samples, then a running mean of horizon M."""
     swarm = _swarm("dense")
-    swarm = struct.replace(swarm, reward=jnp.zeros(4), samples=jnp.zeros(4), spec=struct.replace(swarm.spec, window=4))
+    swarm = struct.replace(swarm, reward=jnp.zeros(4), samples=jnp.zeros(4), rule=sl.LearningRule.make(window=4))
     readings = [1.0, 0.0, 1.0, 1.0, 0.0]
     for p in readings:
         swarm = sl.measure(swarm, jnp.full(4, p))
@@ -199,6 +199,25 @@ def test_learning_period_runs_vmapped_and_jitted():
     assert np.all((np.asarray(swarms.reward) >= 0) & (np.asarray(swarms.reward) <= 1))
     assert np.all(np.asarray(swarms.samples) == 3)
     assert step._cache_size() == 1
+
+
+def test_swarms_with_different_rules_are_one_batch_and_each_runs_as_alone():
+    """The rule is traced: a vmapped batch of (default, inherit, M = 4 with a noisy sensor)
+    swarms is one executable and gives each swarm what it gives alone."""
+    spec, params = phototaxis_system(16, "fronter", arena_diameter=0.75, spot_diameter=0.18)
+    lspec = sl.make_learning_spec(spec, sense_every=5, noisy_sensor=True)
+    world = a.init_world(jax.random.key(0), spec, params, random_placement(jax.random.key(0), placement_sites(16, 0.75), 16))
+    rules = [sl.LearningRule.make(), sl.LearningRule.make(inherit_reward=True), sl.LearningRule.make(4, sensor_noise=0.3)]
+    alone = [sl.init_swarm(jax.random.key(1), world, lspec, rule=r) for r in rules]
+    batch = jax.tree.map(lambda *x: jnp.stack(x), *alone)
+    keys = jax.random.split(jax.random.key(2), 20)
+    run = jax.jit(lambda s: jax.lax.scan(lambda s, k: (sl.learning_period(k, s, params), None), s, keys)[0])
+    out = jax.jit(jax.vmap(run))(batch)
+    for i, one in enumerate(alone):
+        np.testing.assert_allclose(out.reward[i], run(one).reward, rtol=1e-5, atol=1e-6)
+    assert float(jnp.max(out.samples[2])) == 4.0 and float(jnp.max(out.samples[0])) == 20.0  # M bounds the count
+    with pytest.raises(ValueError, match="noisy_sensor"):
+        sl.init_swarm(jax.random.key(1), world, sl.make_learning_spec(spec), rule=sl.LearningRule.make(sensor_noise=0.1))
 
 
 # -- the active2d scaling benchmark ---------------------------------------------------------

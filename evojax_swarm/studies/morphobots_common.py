@@ -535,24 +535,36 @@ def half_spot_fractions(position: np.ndarray, spot_radius: float, radius: float 
 # -- the social-learning runner (experiments e, f) ------------------------------------------
 
 
-def learning_batch(seed: int, n: int, designs: Sequence[str], n_seeds: int, p) -> tuple:
+#: the keys of a learning swarm's :class:`~evojax_swarm.tasks.social_learning.LearningRule`
+RULE_KEYS = ("window", "inherit_reward", "sensor_noise")
+
+
+def learning_batch(seed: int, n: int, designs: Sequence, n_seeds: int, p) -> tuple:
     """``len(designs) * n_seeds`` learning swarms (design-major; the same placements
     and initial policies for every design), their params and keys, and (arena, spot).
-    ``p``: the social experiment's parameters (``SocialParams``)."""
+    ``p``: the social experiment's parameters (``SocialParams``). A design is a name, or
+    ``(name, {overrides})``: keywords of :func:`phototaxis_system` (the integrator's
+    per-swarm numbers), ``kappa_factor`` (x Table 1's kappa) and :data:`RULE_KEYS` (the
+    learning rule), so that a sensitivity sweep is more swarms in one compiled call."""
     arena, spot = scaled_arena(n, arena_diameter=p.arena_diameter, spot_diameter=p.spot_diameter)
     system = {"dt": p.dt, "k_rep": p.k_rep, "capacity": p.capacity, "v0": p.v0, "rot_diffusion": p.rot_diffusion,
               **motion(p)}  # fmt: skip
-    systems = [phototaxis_system(n, d, arena_diameter=arena, spot_diameter=spot, **system) for d in designs]
+    entries = [(d, {}) if isinstance(d, str) else (d[0], dict(d[1])) for d in designs]
+    rules, systems = [], []
+    for d, extra in entries:
+        rule = {k: extra.pop(k, getattr(p, k)) for k in RULE_KEYS}
+        rules.append(sl.LearningRule.make(**rule))
+        factor = extra.pop("kappa_factor", 1.0)
+        systems.append(phototaxis_system(n, factor * kappa_of(d), arena_diameter=arena, spot_diameter=spot,
+                                         **{**system, **extra}))  # fmt: skip
     spec = systems[0][0]
     lspec = sl.make_learning_spec(
         spec,
-        window=p.window,
         sense_every=int(round(p.sense_dt / p.dt)),
         communication_range=p.communication_range,
         capacity=p.communication_capacity,
         communication="dense" if n <= 192 else "grid",
-        inherit_reward=p.inherit_reward,
-        sensor_noise=p.sensor_noise,
+        noisy_sensor=any(float(r.sensor_noise) > 0 for r in rules),
     )
     sites = placement_sites(n, arena)
 
@@ -563,15 +575,18 @@ def learning_batch(seed: int, n: int, designs: Sequence[str], n_seeds: int, p) -
 
     k_init, k_run = jax.random.split(jax.random.key(seed))
     swarms = jax.jit(jax.vmap(init))(jax.random.split(k_init, n_seeds))
-    swarms = jax.tree.map(lambda x: jnp.tile(x, (len(designs),) + (1,) * (x.ndim - 1)), swarms)
+    swarms = jax.tree.map(lambda x: jnp.tile(x, (len(entries),) + (1,) * (x.ndim - 1)), swarms)
+    swarms = struct.replace(swarms, rule=stack_trees([r for r in rules for _ in range(n_seeds)]))
     params = stack_trees([p_ for _, p_ in systems for _ in range(n_seeds)])
-    return swarms, params, jax.random.split(k_run, len(designs) * n_seeds), (arena, spot)
+    return swarms, params, jax.random.split(k_run, len(entries) * n_seeds), (arena, spot)
 
 
 def _learning_record(swarm: sl.LearningSwarm, params) -> dict:
     return {
         "lit": a.lit_fraction(params.light, swarm.world.position),
         "correct": jnp.mean(sl.correct_policy(swarm.weights).astype(jnp.float32)),
+        # policies that stop in the dark ("stand in the dark": they move only when pushed)
+        "stop_in_dark": jnp.mean((~perceptron_go(swarm.weights, jnp.zeros(swarm.weights.shape[:-1]))).astype(jnp.float32)),
         "reward": jnp.mean(swarm.reward),
         "adoptions": jnp.mean(swarm.adoptions.astype(jnp.float32)),
     }

@@ -25,6 +25,12 @@ is not available; the reward window M, the sampling period, the reading of adopt
 (``inherit_reward``) and the integrator's settings (``arena.toml``) are ours. Robots: the
 calibrated run-and-tumble of ``robots.toml`` (tau_P = 18 s with tau_run 2 s, tau_tumble
 4 s); a robot whose policy stops it is the same disc with its motors off.
+
+``sweep`` (the ``sensitivity`` profile): settings of what the paper leaves open, the
+learning rule's (M, the reading of adoption, the light sensor's noise) and the robots'
+(how a stopped robot slides, the contact stiffness, kappa), every one beside the base
+setting in one compiled call (the rule and the integrator's numbers are per-swarm
+leaves); the claims are measured on the base setting, the others are a map.
 """
 
 from __future__ import annotations
@@ -48,6 +54,9 @@ LATE_FROM_S = 400 * mc.TAU_P_PAPER
 LATE_MIN_S = 600.0
 #: the swarm size of the experiments the claims are measured at
 CLAIM_N = 64
+#: the keys a sweep entry may set: the learning rule's and per-swarm numbers of the integrator
+SWEEP_KEYS = mc.RULE_KEYS + ("k_rep", "stopped_mobility", "pivot_reversal_rate", "kappa_factor", "rot_diffusion")
+BASE = mc.SWEEP_BASE
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,10 +86,16 @@ class SocialParams:
     pivot_reversal_rate: float
     stopped_mobility: float
     table_minutes: tuple[float, ...] = ()
+    #: the sensitivity profile's settings: each a table with a ``label`` and keys of SWEEP_KEYS
+    sweep: tuple[dict, ...] = ()
 
     def __post_init__(self):
         if not self.sizes or self.seeds < 1:
             raise ValueError("sizes must be non-empty and seeds >= 1")
+
+    def settings(self) -> dict[str, dict]:
+        """label -> overrides: ``base`` (none) first, then the sweep's entries."""
+        return mc.sweep_settings(self.sweep, SWEEP_KEYS)
 
 
 def run(ctx: StudyContext) -> dict:
@@ -88,35 +103,49 @@ def run(ctx: StudyContext) -> dict:
     if ctx.resume and mc.results_path(ctx.out_dir, STEM) is not None:
         ctx.progress(f"{STEM}: results present, kept")
         return {}
+    settings = p.settings()
+    labels = list(settings)
+    entries = [(d, settings[lab]) for lab in labels for d in DESIGNS]
     records, curves = [], {}
     for n in p.sizes:
-        swarms, params, keys, (arena, spot) = mc.learning_batch(seed + n, n, DESIGNS, p.seeds, p)
-        ctx.progress(f"social learning: N = {n} (D = {arena:.2f} m), {len(DESIGNS)} designs x {p.seeds} seeds, "
-                     f"{p.duration} s")  # fmt: skip
+        swarms, params, keys, (arena, spot) = mc.learning_batch(seed + n, n, entries, p.seeds, p)
+        ctx.progress(f"social learning: N = {n} (D = {arena:.2f} m), {len(labels)} setting(s) x {len(DESIGNS)} "
+                     f"designs x {p.seeds} seeds, {p.duration} s; one compiled call")  # fmt: skip
         swarms, times, rec, info = mc.run_learning(swarms, params, keys, p.duration, p.record_dt, p.chunk, ctx.progress)
-        shaped = {k: v.reshape(len(DESIGNS), p.seeds, -1) for k, v in rec.items()}
-        curves[n] = (times, shaped)
+        shaped = {k: v.reshape(len(labels), len(DESIGNS), p.seeds, -1) for k, v in rec.items()}
+        curves[n] = (times, {k: v[0] for k, v in shaped.items()})
         marks = mc.table_marks(p.table_minutes, times, p.record_dt)
-        for k, d in enumerate(DESIGNS):
-            lit = shaped["lit"][k]
-            records.append({
-                "experiment": "social", "n_agents": n, "design": d, "seeds": p.seeds,
-                "arena_diameter_m": arena,
-                **{f"F_{m:g}min": float(lit[:, mc.at_time(times, 60 * m)].mean()) for m in marks},
-                "F_final": float(lit[:, -1].mean()), "F_final_sd": float(lit[:, -1].std()),
-                "F_last10min": float(lit[:, times >= times[-1] - 600].mean()),
-                "correct_initial": float(shaped["correct"][k, :, 0].mean()),
-                "correct_final": float(shaped["correct"][k, :, -1].mean()),
-                "adoptions_per_robot": float(shaped["adoptions"][k, :, -1].mean()),
-                "info": info, "device": mc.device_label(),
-                "curve_t_s": times, "curve_F_seeds": lit,  # F(t) of every swarm, paired across designs by seed
-            })  # fmt: skip
+        for j, lab in enumerate(labels):
+            for k, d in enumerate(DESIGNS):
+                lit = shaped["lit"][j, k]
+                records.append({
+                    "experiment": "social", "setting": lab, "overrides": settings[lab], "n_agents": n, "design": d,
+                    "seeds": p.seeds, "arena_diameter_m": arena,
+                    **{f"F_{m:g}min": float(lit[:, mc.at_time(times, 60 * m)].mean()) for m in marks},
+                    "F_final": float(lit[:, -1].mean()), "F_final_sd": float(lit[:, -1].std()),
+                    "F_last10min": float(lit[:, times >= times[-1] - 600].mean()),
+                    "correct_initial": float(shaped["correct"][j, k, :, 0].mean()),
+                    "correct_final": float(shaped["correct"][j, k, :, -1].mean()),
+                    "stop_in_dark_initial": float(shaped["stop_in_dark"][j, k, :, 0].mean()),
+                    "stop_in_dark_final": float(shaped["stop_in_dark"][j, k, :, -1].mean()),
+                    "adoptions_per_robot": float(shaped["adoptions"][j, k, :, -1].mean()),
+                    "info": info, "device": mc.device_label(),
+                    "curve_t_s": times, "curve_F_seeds": lit,  # F(t) of every swarm, paired across designs by seed
+                })  # fmt: skip
     table, notes = _table(p, records)
-    fig = _figure(p, curves) if ctx.draw else None
+    if len(labels) > 1:
+        table += "\n\n" + _sweep_table(p, records)
+    fig = _figure(p, curves, records if len(labels) > 1 else None) if ctx.draw else None
     return mc.write_results(ctx.out_dir, STEM, records, table, fig, notes)
 
 
+def _base(records) -> list[dict]:
+    """The records of the base setting (runs written before sweeps have no ``setting``)."""
+    return [r for r in records if r.get("setting", BASE) == BASE]
+
+
 def _table(p: SocialParams, records) -> tuple[str, str]:
+    records = _base(records)
     mins = [m for m in p.table_minutes if all(f"F_{m:g}min" in r for r in records)]
     rows = [[r["n_agents"], r["design"]] + [r[f"F_{m:g}min"] for m in mins]
             + [f"{r['F_last10min']:.2f}", f"{r['correct_initial']:.2f} → {r['correct_final']:.2f}",
@@ -135,8 +164,48 @@ def _table(p: SocialParams, records) -> tuple[str, str]:
     return table, notes
 
 
-def _figure(p: SocialParams, curves):
-    fig, axes = mc.figure(2)
+def _sweep_table(p: SocialParams, records) -> str:
+    """Per setting, at the claims' size: F over the claims' windows (the paper: 0.4 learned,
+    then fronters 0.55 and aligners 0.4), the late gap, and the policies at the end."""
+    n = CLAIM_N if any(r["n_agents"] == CLAIM_N for r in records) else min(r["n_agents"] for r in records)
+    rows = []
+    for lab in dict.fromkeys(r["setting"] for r in records):
+        by = {r["design"]: r for r in records if r["setting"] == lab and r["n_agents"] == n}
+        win = {d: _claim_windows(by[d]) for d in DESIGNS}
+        learned = [win[d][0] for d in DESIGNS]
+        late = [win[d][1] for d in DESIGNS]
+        gap = late[0] - late[1] if late[0] is not None and late[1] is not None else None
+        rows.append([lab, ", ".join(f"{k}={v}" for k, v in by["fronter"]["overrides"].items()) or "—",
+                     *(_mean_sd(x) for x in learned), *(_mean_sd(x) for x in late),
+                     _mean_sd(gap, se=True, signed=True),
+                     " / ".join(f"{by[d]['correct_final']:.2f}" for d in DESIGNS),
+                     " / ".join(f"{by[d].get('stop_in_dark_final', float('nan')):.2f}" for d in DESIGNS),
+                     " / ".join(f"{by[d]['adoptions_per_robot']:.1f}" for d in DESIGNS)])  # fmt: skip
+    lo, hi = (t / 60 for t in LEARNED_WINDOW_S)
+    return mc.markdown_table(
+        ["setting", "overrides", f"F fronters, {lo:.0f}-{hi:.0f} min (paper 0.4)", "F aligners (0.4)",
+         f"F fronters, > {LATE_FROM_S / 60:.0f} min (0.55)", "F aligners (0.4)", "late gap (± SE; > 0)",
+         "correct policies at the end, f / a", "stop in the dark, f / a", "adoptions per robot, f / a"], rows)  # fmt: skip
+
+
+def _claim_windows(record: dict) -> tuple:
+    """Per swarm: mean F over the learned window and over the late one (None if not reached)."""
+    end = float(record["curve_t_s"][-1]) + 1.0
+    learned = _window_means(record, *LEARNED_WINDOW_S) if end >= LEARNED_WINDOW_S[1] else None
+    late = _window_means(record, LATE_FROM_S + 1e-6, end) if end >= LATE_FROM_S + LATE_MIN_S else None
+    return learned, late
+
+
+def _mean_sd(x, se: bool = False, signed: bool = False) -> str:
+    if x is None:
+        return "not reached"
+    x = np.asarray(x, float)
+    spread = x.std(ddof=1) / np.sqrt(len(x)) if se and len(x) > 1 else x.std()
+    return f"{x.mean():{'+' if signed else ''}.2f} ± {spread:.2f}"
+
+
+def _figure(p: SocialParams, curves, sweep_records=None):
+    fig, axes = mc.figure(3 if sweep_records else 2)
     styles = ["-", "--", "-.", ":"]
     for j, n in enumerate(p.sizes):
         times, shaped = curves[n]
@@ -158,8 +227,35 @@ def _figure(p: SocialParams, curves):
     axes[1].set_ylim(0, 1)
     axes[1].set_title("go in the dark, stop in the light")
     axes[1].grid(alpha=0.3)
+    if sweep_records:
+        _sweep_panel(axes[2], sweep_records)
     fig.tight_layout()
     return fig
+
+
+def _sweep_panel(ax, records):
+    """F over the late window per setting and design (each swarm a dot, the mean a bar),
+    beside the paper's 0.55 (fronters) and 0.4 (aligners)."""
+    n = CLAIM_N if any(r["n_agents"] == CLAIM_N for r in records) else min(r["n_agents"] for r in records)
+    labels = list(dict.fromkeys(r["setting"] for r in records))
+    for j, lab in enumerate(labels):
+        for k, d in enumerate(DESIGNS):
+            r = next(r for r in records if r["setting"] == lab and r["design"] == d and r["n_agents"] == n)
+            learned, late = _claim_windows(r)
+            vals = late if late is not None else learned
+            if vals is None:
+                continue
+            x = j + (k - 0.5) * 0.3
+            ax.bar(x, np.mean(vals), 0.28, color=mc.COLOURS[d], alpha=0.35, label=f"{d}s" if j == 0 else None)
+            ax.plot(np.full(len(vals), x), vals, ".", color=mc.COLOURS[d], ms=4)
+    ax.axhline(0.55, color=mc.COLOURS["fronter"], ls="--", lw=0.8, label="paper: fronters 0.55")
+    ax.axhline(0.4, color=mc.COLOURS["aligner"], ls="--", lw=0.8, label="paper: aligners 0.4")
+    ax.set_xticks(range(len(labels)), labels, rotation=45, ha="right", fontsize=7)
+    ax.set_ylabel(f"F, t > {LATE_FROM_S / 60:.0f} min")
+    ax.set_ylim(0, 1)
+    ax.set_title(f"sensitivity: N = {n}, per swarm")
+    ax.legend(fontsize=6)
+    ax.grid(alpha=0.3, axis="y")
 
 
 # -- claims ----------------------------------------------------------------------------------
@@ -196,7 +292,7 @@ def measure(out_dir) -> dict[str, Sample]:
     swarm, noted), from each swarm's F(t).
     A run that does not reach a claim's window does not measure it (the committed
     40-min runs, written before the curves were kept, reach none)."""
-    records = [r for r in mc.read_records(out_dir, STEM) if r.get("experiment") == "social" and "curve_t_s" in r]
+    records = _base([r for r in mc.read_records(out_dir, STEM) if r.get("experiment") == "social" and "curve_t_s" in r])
     sizes = {r["n_agents"] for r in records}
     if not sizes:
         return {}
@@ -235,6 +331,8 @@ STUDY = register_study(Study(
         "quick": Profile("32 robots, 4 min (smoke test: the claims' windows are not reached)"),
         "default": Profile("64 robots, 5 swarms per design, 150 min (tau = 500 tau_P; a CPU in minutes)"),
         "paper": Profile("N = 64, 128, 256, 512, 4 swarms per design, 150 min (a GPU)"),
+        "sensitivity": Profile("N = 64, 150 min, the base setting and the sweep's, 4 swarms per design each, in "
+                               "one compiled call (a CPU in about half an hour)"),
     },
     run=run,
     measure=measure,

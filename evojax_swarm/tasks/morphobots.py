@@ -226,10 +226,11 @@ def fast_key(key: Array) -> Array:
     return jax.random.wrap_key_data(jax.random.bits(key, (4,), jnp.uint32), impl="rbg")
 
 
-def sense(key: Array, light: a.Light, position: Array, noise: float = 0.0) -> Array:
-    """Light sensor readings ``f32[n]``, with Gaussian noise of std ``noise``."""
+def sense(key: Array, light: a.Light, position: Array, noise: float | Array | None = 0.0) -> Array:
+    """Light sensor readings ``f32[n]``, with Gaussian noise of std ``noise``: none is
+    drawn for ``None`` or a number ``<= 0``; a traced std always draws it."""
     reading = a.light_intensity(light, position)
-    if noise > 0:
+    if noise is not None and (isinstance(noise, jax.Array) or noise > 0):
         reading = reading + noise * jax.random.normal(key, reading.shape)
     return reading
 

@@ -27,6 +27,12 @@ and updates them when it meets another robot (DESIGN.md, "Online learning").
   which can trap wrong policies at the spot's rim. The paper reports F rising from
   0.4 to 0.55; what each reading reaches here is in ``benchmarks/results/NOTES.md``.
 
+The structure (sampling period, communication range and grid, whether the light
+readings are noisy) is the static :class:`LearningSpec`; the rule's numbers (M, the
+reading of adoption, the noise's std) are the traced :class:`LearningRule` each swarm
+carries, so that swarms with different rules are one vmapped batch: a sensitivity
+sweep over them is more swarms in the same compiled call.
+
 Neighbours within range are found through a second cell grid with cells of the
 communication range (fixed capacity, with a sticky ``comm_overflow`` flag like
 the contact grid's), or through all pairs (``communication="dense"``).
@@ -38,6 +44,7 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from evojax_swarm import struct
 from evojax_swarm.physics import active2d as a
@@ -49,6 +56,7 @@ Array = jax.Array
 
 __all__ = [
     "LearningSpec",
+    "LearningRule",
     "LearningSwarm",
     "make_learning_spec",
     "init_swarm",
@@ -67,23 +75,21 @@ COMMUNICATION = ("grid", "dense")
 class LearningSpec:
     """Static structure of the learning layer.
 
-    window: M of eq. 6; sense_every: integrator steps between two samples (and two
-    broadcasts); communication_range: m; grid: cells of the communication range
-    (``communication == "grid"``); inherit_reward: see the module docstring;
-    sensor_noise: std of the Gaussian noise on each light reading.
+    sense_every: integrator steps between two samples (and two broadcasts);
+    communication_range: m; grid: cells of the communication range
+    (``communication == "grid"``); noisy_sensor: draw Gaussian noise on the light
+    readings (its std is :attr:`LearningRule.sensor_noise`; False: no noise is drawn).
     """
 
-    window: int
     sense_every: int
     communication_range: float
     grid: CellGrid
     communication: str = "grid"
-    inherit_reward: bool = False
-    sensor_noise: float = 0.0
+    noisy_sensor: bool = False
 
     def __post_init__(self):
-        if self.window < 1 or self.sense_every < 1:
-            raise ValueError(f"window and sense_every must be >= 1, got {self.window}, {self.sense_every}")
+        if self.sense_every < 1:
+            raise ValueError(f"sense_every must be >= 1, got {self.sense_every}")
         if self.communication not in COMMUNICATION:
             raise ValueError(f"communication must be one of {COMMUNICATION}, got {self.communication!r}")
         if self.grid.cell_size < self.communication_range:
@@ -93,13 +99,11 @@ class LearningSpec:
 def make_learning_spec(
     world_spec: a.Spec,
     *,
-    window: int = 60,
     sense_every: int = 50,
     communication_range: float = C.COMMUNICATION_RANGE,
     capacity: int = 6,
     communication: str = "grid",
-    inherit_reward: bool = False,
-    sensor_noise: float = 0.0,
+    noisy_sensor: bool = False,
 ) -> LearningSpec:
     """A learning spec whose communication grid covers the contact grid's region.
 
@@ -109,8 +113,29 @@ def make_learning_spec(
     lower = g.origin
     upper = (g.origin[0] + g.shape[0] * g.cell_size, g.origin[1] + g.shape[1] * g.cell_size)
     grid = CellGrid.covering(lower, upper, communication_range, capacity)
-    return LearningSpec(window, sense_every, float(communication_range), grid, communication, inherit_reward,
-                        float(sensor_noise))  # fmt: skip
+    return LearningSpec(sense_every, float(communication_range), grid, communication, bool(noisy_sensor))
+
+
+@struct.dataclass
+class LearningRule:
+    """The learning rule's numbers, traced (a leaf per swarm in a vmapped batch).
+
+    window: f32[], M of eq. 6; inherit_reward: bool[], an adopter takes over the
+    sender's reward estimate and sample count (False: it restarts eq. 6; see the
+    module docstring); sensor_noise: f32[], std of the Gaussian noise on each light
+    reading (drawn only where the spec's ``noisy_sensor`` is set).
+    """
+
+    window: Array
+    inherit_reward: Array
+    sensor_noise: Array
+
+    @classmethod
+    def make(cls, window: float = 60, inherit_reward: bool = False, sensor_noise: float = 0.0) -> LearningRule:
+        if window < 1 or sensor_noise < 0:
+            raise ValueError(f"window must be >= 1 and sensor_noise >= 0, got {window}, {sensor_noise}")
+        return cls(window=jnp.float32(window), inherit_reward=jnp.bool_(inherit_reward),
+                   sensor_noise=jnp.float32(sensor_noise))  # fmt: skip
 
 
 @struct.dataclass
@@ -120,6 +145,7 @@ class LearningSwarm:
     world: the active2d World; weights: f32[n, 2], perceptron (w, b);
     reward: f32[n], rho of eq. 6; samples: f32[n], samples averaged into it
     (at most M); adoptions: int32[n], times the robot took a policy different from its own;
+    rule: the swarm's :class:`LearningRule`;
     comm_overflow: bool[], sticky, a communication cell overflowed (some message
     may have been lost: the run is invalid).
     """
@@ -130,6 +156,7 @@ class LearningSwarm:
     samples: Array
     adoptions: Array
     comm_overflow: Array
+    rule: LearningRule
     spec: LearningSpec = struct.field(static=True)
 
 
@@ -138,8 +165,23 @@ def random_policies(key: Array, n: int) -> Array:
     return byte_weights(jax.random.randint(key, (n, 2), 0, 256))
 
 
-def init_swarm(key: Array, world: a.World, spec: LearningSpec, weights: Array | None = None) -> LearningSwarm:
+def _positive(x) -> bool:
+    """True where a concrete ``x`` has an entry > 0 (a traced one cannot be checked: False)."""
+    try:
+        return bool(np.any(np.asarray(x) > 0))
+    except jax.errors.TracerArrayConversionError:
+        return False
+
+
+def init_swarm(
+    key: Array, world: a.World, spec: LearningSpec, weights: Array | None = None, rule: LearningRule | None = None
+) -> LearningSwarm:
+    """Random policies (or ``weights``), no reward yet, the rule ``rule`` (default
+    :meth:`LearningRule.make`'s). A rule with a noisy sensor needs ``spec.noisy_sensor``."""
     n = world.spec.n_agents
+    rule = LearningRule.make() if rule is None else rule
+    if not spec.noisy_sensor and _positive(rule.sensor_noise):
+        raise ValueError("a rule with sensor_noise > 0 needs a LearningSpec with noisy_sensor=True")
     if weights is None:
         weights = random_policies(key, n)
     return LearningSwarm(
@@ -149,6 +191,7 @@ def init_swarm(key: Array, world: a.World, spec: LearningSpec, weights: Array | 
         samples=jnp.zeros(n, jnp.float32),
         adoptions=jnp.zeros(n, jnp.int32),
         comm_overflow=jnp.asarray(False),
+        rule=rule,
         spec=spec,
     )
 
@@ -160,7 +203,7 @@ def correct_policy(weights: Array) -> Array:
 
 def measure(swarm: LearningSwarm, reading: Array) -> LearningSwarm:
     """Add one light sample ``reading: f32[n]`` to eq. 6's average."""
-    samples = jnp.minimum(swarm.samples + 1.0, swarm.spec.window)
+    samples = jnp.minimum(swarm.samples + 1.0, swarm.rule.window)
     reward = swarm.reward + (reading - swarm.reward) / samples
     return struct.replace(swarm, reward=reward, samples=samples)
 
@@ -202,12 +245,9 @@ def social_update(swarm: LearningSwarm) -> LearningSwarm:
     adopt = in_play & (index >= 0) & (score > swarm.reward)
     src = jnp.maximum(index, 0)
     weights = jnp.where(adopt[:, None], swarm.weights[src], swarm.weights)
-    if spec.inherit_reward:
-        reward = jnp.where(adopt, swarm.reward[src], swarm.reward)
-        samples = jnp.where(adopt, swarm.samples[src], swarm.samples)
-    else:
-        reward = jnp.where(adopt, 0.0, swarm.reward)
-        samples = jnp.where(adopt, 0.0, swarm.samples)
+    inherit = swarm.rule.inherit_reward
+    reward = jnp.where(adopt, jnp.where(inherit, swarm.reward[src], 0.0), swarm.reward)
+    samples = jnp.where(adopt, jnp.where(inherit, swarm.samples[src], 0.0), swarm.samples)
     changed = adopt & jnp.any(weights != swarm.weights, axis=-1)
     return struct.replace(
         swarm,
@@ -219,10 +259,15 @@ def social_update(swarm: LearningSwarm) -> LearningSwarm:
     )
 
 
+def _reading(key: Array, swarm: LearningSwarm, params: a.Params) -> Array:
+    noise = swarm.rule.sensor_noise if swarm.spec.noisy_sensor else None
+    return sense(key, params.light, swarm.world.position, noise)
+
+
 def _act_and_step(key: Array, swarm: LearningSwarm, params: a.Params) -> LearningSwarm:
     k_sense, k_step = jax.random.split(key)
     world = swarm.world
-    reading = sense(k_sense, params.light, world.position, swarm.spec.sensor_noise)
+    reading = _reading(k_sense, swarm, params)
     drive = perceptron_go(swarm.weights, reading).astype(jnp.float32)
     world = a.step(k_step, struct.replace(world, drive=drive), params)
     return struct.replace(swarm, world=world)
@@ -237,5 +282,4 @@ def learning_period(key: Array, swarm: LearningSwarm, params: a.Params) -> Learn
         return _act_and_step(k, s, params), None
 
     swarm, _ = jax.lax.scan(body, swarm, jax.random.split(k_steps, swarm.spec.sense_every))
-    reading = sense(k_sense, params.light, swarm.world.position, swarm.spec.sensor_noise)
-    return social_update(measure(swarm, reading))
+    return social_update(measure(swarm, _reading(k_sense, swarm, params)))
