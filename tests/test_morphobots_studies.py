@@ -215,6 +215,12 @@ def test_social_measure_reads_the_claims_windows_from_each_swarms_curve(tmp_path
     np.testing.assert_allclose(s["003.fig7g_learned_fronters"].values, [0.4, 0.42])
     np.testing.assert_allclose(s["003.fig7h_late_fronters"].values, [0.55, 0.57])
     np.testing.assert_allclose(s["003.fig7h_late_gap"].values, [0.15, 0.15])
+    # a sensitivity run's other settings are a map: the claims read the base setting only
+    swept = [{**r, "setting": "base"} for r in recs] + [
+        {**r, "setting": "window_15", "curve_F_seeds": np.zeros((2, len(t)))} for r in recs
+    ]
+    _write(tmp_path / "morphobots_social.jsonl", swept)
+    np.testing.assert_allclose(morphobots_social.measure(tmp_path)["003.fig7h_late_fronters"].values, [0.55, 0.57])
     # a run that ends before the windows measures nothing
     short = [{**r, "curve_t_s": t[:240], "curve_F_seeds": np.asarray(r["curve_F_seeds"])[:, :240]} for r in recs]
     _write(tmp_path / "morphobots_social.jsonl", short)
@@ -242,6 +248,7 @@ COMMITTED = {
     ("morphobots_phototaxis", "morphobots_phototaxis"): 4,
     ("morphobots_scaling", "morphobots_scaling"): 2,
     ("morphobots_social", "morphobots_social"): 5,
+    ("morphobots_social", "morphobots_social/sensitivity"): 5,
     ("morphobots_evolved", "morphobots_evolved"): 2,
 }
 
