@@ -173,6 +173,30 @@ def test_sensitivity_profile_sweeps_settings_in_one_compiled_call(tmp_path):
         STUDIES["morphobots_scaling"].run(_ctx(tmp_path, "sensitivity", ['experiment.sweep=[{label = "x", kapa = 1}]']))
 
 
+# a 16-robot learning run of 3 settings (5 s CPU, compile-bound): CI's extended step
+@pytest.mark.slow
+@pytest.mark.extended
+def test_social_sweep_is_one_compiled_call(tmp_path):
+    sweep = '[{label = "inherit", inherit_reward = true}, {label = "m4_soft", window = 4, k_rep = 6.25}]'
+    ctx = _ctx(tmp_path, overrides=["experiment.sizes=[16]", "experiment.seeds=1", "experiment.duration=20.0",
+                                    "experiment.chunk=20.0", "experiment.record_dt=10.0", f"experiment.sweep={sweep}"])  # fmt: skip
+    compiled = mc._advance_learning._cache_size()
+    STUDIES["morphobots_social"].run(ctx)
+    assert mc._advance_learning._cache_size() - compiled <= 1  # every setting a traced leaf of the same call
+    rows = [json.loads(line) for line in open(tmp_path / "morphobots_social.jsonl")]
+    assert [(r["setting"], r["design"]) for r in rows] == [(s, d) for s in ("base", "inherit", "m4_soft")
+                                                            for d in mc.DESIGNS]  # fmt: skip
+    assert rows[4]["overrides"] == {"window": 4, "k_rep": 6.25}
+
+
+def test_a_bad_social_sweep_entry_is_a_config_error_before_a_run(tmp_path):
+    for bad, match in (('[{label = "x", windw = 4}]', "unknown keys"), ('[{label = "x", window = 0}]', "window"),
+                       ('[{label = "x", sensor_noise = -1.0}]', "sensor_noise")):  # fmt: skip
+        with pytest.raises(ConfigError, match=match):
+            STUDIES["morphobots_social"].run(_ctx(tmp_path, overrides=[f"experiment.sweep={bad}"]))
+    assert not any(tmp_path.iterdir())
+
+
 def test_half_time_interpolates_and_censors():
     t = np.array([10.0, 20.0, 30.0])
     assert mc.half_time(t, np.array([0.2, 0.4, 0.6])) == pytest.approx(25.0)

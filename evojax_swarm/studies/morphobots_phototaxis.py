@@ -86,6 +86,7 @@ class PhototaxisParams:
     def __post_init__(self):
         if self.seeds < 1:
             raise ValueError("seeds must be >= 1")
+        self.settings()  # a bad sweep entry is a ConfigError naming it, before anything runs
 
     def settings(self) -> dict[str, dict]:
         """label -> overrides: ``base`` (none) first, then the sweep's entries."""

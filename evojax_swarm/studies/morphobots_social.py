@@ -41,6 +41,7 @@ import numpy as np
 
 from evojax_swarm.studies import morphobots_common as mc
 from evojax_swarm.studies.base import Claim, Profile, Sample, Study, StudyContext, register_study
+from evojax_swarm.tasks.social_learning import LearningRule
 
 __all__ = ["SocialParams", "run", "measure", "STUDY"]
 
@@ -92,6 +93,8 @@ class SocialParams:
     def __post_init__(self):
         if not self.sizes or self.seeds < 1:
             raise ValueError("sizes must be non-empty and seeds >= 1")
+        for overrides in self.settings().values():  # a bad sweep entry is a ConfigError naming it, before a run
+            LearningRule.make(**{k: overrides.get(k, getattr(self, k)) for k in mc.RULE_KEYS})
 
     def settings(self) -> dict[str, dict]:
         """label -> overrides: ``base`` (none) first, then the sweep's entries."""
