@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# One device call's worth of the GPU runs the open issues wait for, in order of value, each resumable:
+#   1. the active2d scaling against a fair jax-md (issue 26), if A2D_S > 0 (seconds; a complete table in ~4 min);
+#   2. the hole-avoidance paper evolution on physics holes (issue 20), for the HA_S seconds left, resumed from
+#      .gpurun/ha when that folder travelled back in (carry it) and returned as $OUT/ha.tgz.
+# Runs in the repository root of the device machine, with .gpusite carried (site.txz: mujoco, mujoco-mjx and
+# their wheels unpacked for Python 3.12; jax_md's wheel). Usage: A2D_S=240 HA_S=330 bash benchmarks/gpu_chunk.sh
+set -u
+A2D_S=${A2D_S:-0}
+HA_S=${HA_S:-0}
+OUT=${OUT:-/tmp/out}
+mkdir -p /tmp/site "$OUT"
+python3 -c "import tarfile; tarfile.open('.gpusite/site.txz').extractall('/tmp/site')" || exit 1
+export PYTHONUNBUFFERED=1 EVOJAX_SWARM_CACHE=$PWD/.gpurun/xla PYTHONPATH=/tmp/site:$PWD
+nvidia-smi -L
+if [ "$A2D_S" -gt 0 ]; then
+  PYTHONPATH=$PYTHONPATH:.gpusite/jax_md-0.2.29-py3-none-any.whl timeout "$A2D_S" python3 benchmarks/active2d_scaling.py \
+    --sizes 512 2048 8192 --batches 16x8192 64x8192 --impls grid jax-md --force-passes windowed fused \
+    --force-chunks default all --capacity 3 --jax-md-settings OrderedSparse Dense:0.25:1.5 \
+    --jax-md-vmap-max-batch 16 --work 2e8 --repeats 3 --tag fair --out "$OUT" >"$OUT/a2d.log" 2>&1
+  echo "active2d: rc $?"; tail -5 "$OUT/a2d.log"
+fi
+if [ "$HA_S" -gt 120 ]; then
+  if [ -d .gpurun/ha ]; then where=(--resume .gpurun/ha); else where=(--out .gpurun/ha); fi
+  timeout "$HA_S" python3 -m evojax_swarm.cli reproduce hole_avoidance --profile paper "${where[@]}" \
+    --set budget_s=$((HA_S - 90)) --set chunk=5 --set 'experiment.run=[]' >"$OUT/ha.log" 2>&1
+  echo "hole avoidance: rc $?"; tail -30 "$OUT/ha.log"
+  tar czf "$OUT/ha.tgz" .gpurun/ha
+fi
