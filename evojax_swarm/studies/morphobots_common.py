@@ -582,11 +582,12 @@ def learning_batch(seed: int, n: int, designs: Sequence, n_seeds: int, p) -> tup
 
 
 def _learning_record(swarm: sl.LearningSwarm, params) -> dict:
+    drives_in_dark = perceptron_go(swarm.weights, jnp.zeros(swarm.weights.shape[:-1]))
     return {
         "lit": a.lit_fraction(params.light, swarm.world.position),
         "correct": jnp.mean(sl.correct_policy(swarm.weights).astype(jnp.float32)),
         # policies that stop in the dark ("stand in the dark": they move only when pushed)
-        "stop_in_dark": jnp.mean((~perceptron_go(swarm.weights, jnp.zeros(swarm.weights.shape[:-1]))).astype(jnp.float32)),
+        "stop_in_dark": jnp.mean((~drives_in_dark).astype(jnp.float32)),
         "reward": jnp.mean(swarm.reward),
         "adoptions": jnp.mean(swarm.adoptions.astype(jnp.float32)),
     }

@@ -188,7 +188,8 @@ def _sweep_table(p: SocialParams, records) -> str:
     return mc.markdown_table(
         ["setting", "overrides", f"F fronters, {lo:.0f}-{hi:.0f} min (paper 0.4)", "F aligners (0.4)",
          f"F fronters, > {LATE_FROM_S / 60:.0f} min (0.55)", "F aligners (0.4)", "late gap (± SE; > 0)",
-         "correct policies at the end, f / a", "stop in the dark, f / a", "adoptions per robot, f / a"], rows)  # fmt: skip
+         "correct policies at the end, f / a", "stop in the dark, f / a", "adoptions per robot, f / a"],
+        rows)  # fmt: skip
 
 
 def _claim_windows(record: dict) -> tuple:
