@@ -1,16 +1,33 @@
 #!/usr/bin/env bash
 # One device call's worth of the GPU runs the open issues wait for, in order of value, each resumable:
 #   1. the active2d scaling against a fair jax-md (issue 26), if A2D_S > 0 (seconds; a complete table in ~4 min);
-#   2. the hole-avoidance paper evolution on physics holes (issue 20), for the HA_S seconds left, resumed from
+#   2. the ant world's speed against batch (issue 23), if ANTS_S > 0: MJX's JAX implementation, its Warp
+#      implementation once every part of .gpuwarp/warp.txz has been carried (benchmarks/pack_warp.py) and C MuJoCo's
+#      rollout on all cores, in the same run ($OUT/ants_speed.jsonl; ANTS_CONFIGS, default "after after_pairs4");
+#   3. the hole-avoidance paper evolution on physics holes (issue 20), for the HA_S seconds left, resumed from
 #      .gpurun/ha when that folder travelled back in (carry it) and returned as $OUT/ha.tgz.
 # Runs in the repository root of the device machine, with .gpusite carried (site.txz: mujoco, mujoco-mjx and
-# their wheels unpacked for Python 3.12; jax_md's wheel). Usage: A2D_S=240 HA_S=330 bash benchmarks/gpu_chunk.sh
+# their wheels unpacked for Python 3.12; jax_md's wheel) and, for Warp, .gpuwarp.
+# Usage: A2D_S=200 ANTS_S=200 HA_S=190 bash benchmarks/gpu_chunk.sh
 set -u
 A2D_S=${A2D_S:-0}
+ANTS_S=${ANTS_S:-0}
 HA_S=${HA_S:-0}
 OUT=${OUT:-/tmp/out}
 mkdir -p /tmp/site "$OUT"
 python3 -c "import tarfile; tarfile.open('.gpusite/site.txz').extractall('/tmp/site')" || exit 1
+# Warp arrives in parts over consecutive calls (benchmarks/pack_warp.py): keep each part, unpack once all match
+impls=jax
+mkdir -p .gpurun/warp
+cp .gpuwarp*/warp.txz.part* .gpuwarp*/warp.txz.sha256 .gpurun/warp/ 2>/dev/null
+if [ -f .gpurun/warp/warp.txz.sha256 ] && [ ! -d /tmp/site/warp ]; then
+  (cd .gpurun/warp && cat $(ls warp.txz.part* | sort -V) >/tmp/warp.txz && cd /tmp && \
+    sha256sum -c "$OLDPWD/warp.txz.sha256" --quiet) && \
+    python3 -c "import tarfile; tarfile.open('/tmp/warp.txz').extractall('/tmp/site')"
+  ls .gpurun/warp
+fi
+[ -d /tmp/site/warp ] && impls="jax warp"
+echo "MJX implementations: $impls"
 export PYTHONUNBUFFERED=1 EVOJAX_SWARM_CACHE=$PWD/.gpurun/xla PYTHONPATH=/tmp/site:$PWD
 nvidia-smi -L
 if [ "$A2D_S" -gt 0 ]; then
@@ -19,6 +36,11 @@ if [ "$A2D_S" -gt 0 ]; then
     --force-chunks default all --capacity 3 --jax-md-settings OrderedSparse Dense:0.25:1.5 \
     --jax-md-vmap-max-batch 16 --work 2e8 --repeats 3 --tag fair --out "$OUT" >"$OUT/a2d.log" 2>&1
   echo "active2d: rc $?"; tail -5 "$OUT/a2d.log"
+fi
+if [ "$ANTS_S" -gt 0 ]; then
+  timeout "$ANTS_S" python3 benchmarks/mjx_ants.py speed --config ${ANTS_CONFIGS:-after after_pairs4} --impl $impls \
+    --batches 640 2560 5120 --n-control 100 --out "$OUT/ants_speed.jsonl" >"$OUT/ants.log" 2>&1
+  echo "ants: rc $?"; tail -3 "$OUT/ants.log"
 fi
 if [ "$HA_S" -gt 120 ]; then
   if [ -d .gpurun/ha ]; then where=(--resume .gpurun/ha); else where=(--out .gpurun/ha); fi

@@ -27,8 +27,8 @@ them; ``--solver newton --iterations 4 --ls-iterations 8`` times the previous de
 - ``engine = "c_mj_step"``: ``mujoco.mj_step`` on one thread, same model and options;
 - ``engine = "c_rollout"``: ``mujoco.rollout`` over all cores at each batch size, in the
   same run as MJX, on the same model (the config's);
-- ``impl = "warp"`` (``--impl warp``): MJX's Warp implementation (needs ``warp-lang`` and a
-  CUDA GPU; a line with ``skipped`` says why it did not run).
+- ``impl = "warp"`` (``--impl warp``): MJX's Warp implementation (needs ``warp-lang``; runs on
+  the GPU or, through Warp's CPU kernels, on the CPU; a line with ``skipped`` says why it did not run).
 
 Each rate line carries ``h_per_replication``: the wall hours of the paper's budget (5e7
 control steps of 4 physics steps per replication, Table 3) per replication at that
@@ -145,16 +145,8 @@ def bench_mjx_warp(task: AntAggregation, batch: int, n_control: int):
 
     if not WARP_INSTALLED:
         return {"engine": "mjx", "impl": "warp", "batch": batch, "skipped": "warp-lang is not installed"}
-    if jax.default_backend() != "gpu":
-        return {"engine": "mjx", "impl": "warp", "batch": batch, "skipped": f"backend {jax.default_backend()}"}
     try:
-        m = stepping.configure(task.swarm.model, task.solver_options)
-        mx = mjx.put_model(m, impl="warp")
-        qpos, ctrl = initial_states(task, batch)
-        d0 = mjx.make_data(m, impl="warp", naconmax=batch * m.nconmax if m.nconmax > 0 else batch * 64,
-                           njmax=256)
-        data = jax.vmap(lambda q, c: d0.replace(qpos=q, ctrl=c))(jnp.asarray(qpos, jnp.float32),
-                                                                 jnp.asarray(ctrl, jnp.float32))
+        mx, data = warp_model_data(task, batch)
 
         def run(d):
             step = jax.vmap(lambda d: mjx.step(mx, d))
@@ -174,6 +166,72 @@ def bench_mjx_warp(task: AntAggregation, batch: int, n_control: int):
     return {"engine": "mjx", "impl": "warp", "batch": batch, "nstep": nstep, "compile_s": round(compile_s, 2),
             "run_s": round(run_s, 4), **rates(batch * nstep / run_s, task.n_substeps, batch),
             "finite": bool(np.all(np.isfinite(np.asarray(out.qpos))))}
+
+
+def warp_model_data(task: AntAggregation, batch: int):
+    """The task's model and a batch of initial states under MJX's Warp implementation."""
+    import warp
+
+    warp.config.quiet = True  # no line per loaded kernel module
+    m = stepping.configure(task.swarm.model, task.solver_options)
+    mx = mjx.put_model(m, impl="warp")
+    # CG's 4 iterations stop short of Warp's tolerance on most steps, as they do in the JAX
+    # implementation (which does not say so): silence the per-step warning
+    mx = mx.replace(opt=mx.opt.replace(_impl=mx.opt._impl.replace(warn_overflow=0)))
+    qpos, ctrl = initial_states(task, batch)
+    d0 = mjx.make_data(m, impl="warp", naconmax=batch * (m.nconmax if m.nconmax > 0 else 64), njmax=256)
+    data = jax.vmap(lambda q, c: d0.replace(qpos=q, ctrl=c))(jnp.asarray(qpos, jnp.float32),
+                                                             jnp.asarray(ctrl, jnp.float32))
+    return mx, data
+
+
+def agree(args, out):
+    """MJX's JAX and Warp implementations against C MuJoCo (float64), from the same states and controls.
+
+    After each of ``--horizons`` physics steps: the largest and the median |qpos - qpos_C| over
+    the worlds, and the mean torso height of each engine (a statistic that survives the chaos
+    that parts single trajectories after a few hundred steps).
+    """
+    from mujoco.mjx.warp import WARP_INSTALLED
+
+    for config in args.config:
+        task = make_task(args, config)
+        model = stepping.configure(task.swarm.model, task.solver_options)
+        qpos, ctrl = initial_states(task, args.batch)
+        torso_z = np.asarray(task.swarm.root_qpos) + 2
+        horizons = sorted(args.horizons)
+        ref = np.zeros((len(horizons), args.batch, model.nq))
+        for b in range(args.batch):
+            d = mujoco.MjData(model)
+            d.qpos[:], d.ctrl[:] = qpos[b], ctrl[b]
+            done = 0
+            for i, h in enumerate(horizons):
+                mujoco.mj_step(model, d, nstep=h - done)
+                done = h
+                ref[i, b] = d.qpos
+        engines = {}
+        mx, options = task.mjx_model, task.solver_options
+        d0 = mjx.make_data(mx)
+        data = jax.vmap(lambda q, c: d0.replace(qpos=q, ctrl=c))(jnp.asarray(qpos, jnp.float32),
+                                                                 jnp.asarray(ctrl, jnp.float32))
+        engines["jax"] = (lambda d, n: jax.vmap(lambda d: stepping.substeps(mx, d, n, options, "every"))(d), data)
+        if WARP_INSTALLED:
+            wmx, wdata = warp_model_data(task, args.batch)
+            engines["warp"] = (lambda d, n, wmx=wmx: jax.vmap(
+                lambda d: jax.lax.scan(lambda d, _: (mjx.step(wmx, d), None), d, None, length=n)[0])(d), wdata)
+        for impl, (step, d) in engines.items():
+            done = 0
+            for i, h in enumerate(horizons):
+                d = jax.jit(step, static_argnums=1)(d, h - done)
+                done = h
+                q = np.asarray(d.qpos, np.float64)
+                err = np.abs(q - ref[i]).max(axis=1)
+                emit({**common_fields(task, config), "check": "agree", "impl": impl, "physics_steps": h,
+                      "batch": args.batch, "max_abs_dqpos": float(err.max()), "median_abs_dqpos": float(np.median(err)),
+                      "finite": bool(np.all(np.isfinite(q))),
+                      **{f"torso_z_{w}": [round(float(z.mean()), 4), round(float(z.mean(axis=1).std(ddof=1)
+                                                                            / np.sqrt(len(z))), 4)]
+                         for w, z in (("mean_se", q[:, torso_z]), ("mean_se_c", ref[i][:, torso_z]))}}, out)
 
 
 def bench_c_step(model, task, nstep):
@@ -312,7 +370,10 @@ def main(argv=None):
     s = sub.add_parser("speed", help="MJX vs C MuJoCo env-steps/s (default)")
     st = sub.add_parser("structure", help="contact slots, constraint rows and candidate pairs per config (CPU)")
     c = sub.add_parser("check", help="a fixed genome's fitness under each config")
-    for q in (s, st, c):
+    a = sub.add_parser("agree", help="MJX's JAX and Warp implementations against C MuJoCo, same states")
+    a.add_argument("--batch", type=int, default=8)
+    a.add_argument("--horizons", type=int, nargs="+", default=[1, 4, 40, 400], help="physics steps")
+    for q in (s, st, c, a):
         q.add_argument("--config", nargs="+", choices=tuple(CONFIGS), default=list(CONFIGS))
         q.add_argument("--solver", choices=("newton", "cg"), default=None, help="override the task's solver")
         q.add_argument("--iterations", type=int, default=None, help="override the task's solver iterations")
@@ -337,12 +398,12 @@ def main(argv=None):
     if argv and argv[0] in ("reproduce", "compare"):
         p.error(f"{argv[0]!r} moved to the studies: evojax-swarm reproduce ant_aggregation "
                 "(or ant_aggregation_variants) --profile quick|default|paper")
-    if not argv or argv[0] not in ("speed", "structure", "check", "-h", "--help"):
+    if not argv or argv[0] not in ("speed", "structure", "check", "agree", "-h", "--help"):
         argv = ["speed"] + list(argv)
     args = p.parse_args(argv)
     out = open(args.out, "a") if args.out else None
     try:
-        {"speed": speed, "structure": structure, "check": check}[args.command](args, out)
+        {"speed": speed, "structure": structure, "check": check, "agree": agree}[args.command](args, out)
     finally:
         if out is not None:
             out.close()
