@@ -3,7 +3,8 @@
 #   1. the active2d scaling against a fair jax-md (issue 26), if A2D_S > 0 (seconds; a complete table in ~4 min);
 #   2. the ant world's speed against batch (issue 23), if ANTS_S > 0: MJX's JAX implementation, its Warp
 #      implementation once every part of .gpuwarp/warp.txz has been carried (benchmarks/pack_warp.py) and C MuJoCo's
-#      rollout on all cores, in the same run ($OUT/ants_speed.jsonl; ANTS_CONFIGS, default "after after_pairs4");
+#      rollout on all cores, in the same run ($OUT/ants_speed.jsonl; ANTS_CONFIGS, default "after after_pairs4"),
+#      and with Warp, its agreement with C MuJoCo ($OUT/ants_agree.jsonl);
 #   3. the hole-avoidance paper evolution on physics holes (issue 20), for the HA_S seconds left, resumed from
 #      .gpurun/ha when that folder travelled back in (carry it) and returned as $OUT/ha.tgz.
 # Runs in the repository root of the device machine, with .gpusite carried (site.txz: mujoco, mujoco-mjx and
@@ -41,6 +42,12 @@ if [ "$ANTS_S" -gt 0 ]; then
   timeout "$ANTS_S" python3 benchmarks/mjx_ants.py speed --config ${ANTS_CONFIGS:-after after_pairs4} --impl $impls \
     --batches 640 2560 5120 --n-control 100 --out "$OUT/ants_speed.jsonl" >"$OUT/ants.log" 2>&1
   echo "ants: rc $?"; tail -3 "$OUT/ants.log"
+  if [ "$impls" = "jax warp" ]; then  # the same physics? JAX and Warp against C MuJoCo, the task's and a converged solver
+    for s in "" "--solver newton --iterations 100 --ls-iterations 50"; do
+      timeout 150 python3 benchmarks/mjx_ants.py agree --config after --batch 64 $s --out "$OUT/ants_agree.jsonl" \
+        >>"$OUT/ants.log" 2>&1
+    done
+  fi
 fi
 if [ "$HA_S" -gt 120 ]; then
   if [ -d .gpurun/ha ]; then where=(--resume .gpurun/ha); else where=(--out .gpurun/ha); fi
