@@ -29,7 +29,7 @@ if [ -f .gpurun/warp/warp.txz.sha256 ] && [ ! -d /tmp/site/warp ]; then
 fi
 [ -d /tmp/site/warp ] && impls="jax warp"
 echo "MJX implementations: $impls"
-export PYTHONUNBUFFERED=1 EVOJAX_SWARM_CACHE=$PWD/.gpurun/xla PYTHONPATH=/tmp/site:$PWD
+export PYTHONUNBUFFERED=1 EVOJAX_SWARM_CACHE=$PWD/.gpurun/xla PYTHONPATH=/tmp/site:$PWD WARP_CACHE_PATH=$PWD/.gpurun/warp_kernels
 nvidia-smi -L
 if [ "$A2D_S" -gt 0 ]; then
   PYTHONPATH=$PYTHONPATH:.gpusite/jax_md-0.2.29-py3-none-any.whl timeout "$A2D_S" python3 benchmarks/active2d_scaling.py \
@@ -42,9 +42,13 @@ if [ "$ANTS_S" -gt 0 ]; then
   timeout "$ANTS_S" python3 benchmarks/mjx_ants.py speed --config ${ANTS_CONFIGS:-after after_pairs4} --impl $impls \
     --batches 640 2560 5120 --n-control 100 --out "$OUT/ants_speed.jsonl" >"$OUT/ants.log" 2>&1
   echo "ants: rc $?"; tail -3 "$OUT/ants.log"
-  if [ "$impls" = "jax warp" ]; then  # the same physics? JAX and Warp against C MuJoCo, the task's and a converged solver
-    for s in "" "--solver newton --iterations 100 --ls-iterations 50"; do
-      timeout 150 python3 benchmarks/mjx_ants.py agree --config after --batch 64 $s --out "$OUT/ants_agree.jsonl" \
+  if [ "$impls" = "jax warp" ]; then
+    # Warp's CG 4 / 4 is further from the converged physics than JAX's (mjx_ants agree on the CPU); at 8 / 8 it is as
+    # near as JAX's 4 / 4: time both implementations there too, then their agreement with C MuJoCo on this machine
+    timeout 110 python3 benchmarks/mjx_ants.py speed --config after --impl jax warp --iterations 8 --ls-iterations 8 \
+      --batches 640 5120 --n-control 100 --no-c --out "$OUT/ants_speed.jsonl" >>"$OUT/ants.log" 2>&1
+    for s in "" "--iterations 8 --ls-iterations 8"; do
+      timeout 70 python3 benchmarks/mjx_ants.py agree --config after --batch 64 $s --out "$OUT/ants_agree.jsonl" \
         >>"$OUT/ants.log" 2>&1
     done
   fi
