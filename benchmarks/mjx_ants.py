@@ -234,6 +234,46 @@ def agree(args, out):
                          for w, z in (("mean_se", q[:, torso_z]), ("mean_se_c", ref[i][:, torso_z]))}}, out)
 
 
+def plot_agree(args, out):
+    """The lines of ``agree`` runs (``--jsonl``) as a picture: median |qpos - qpos_C| over the worlds against
+    physics steps, one colour per solver setting, JAX solid and Warp dashed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [json.loads(line) for line in open(args.jsonl) if '"check": "agree"' in line]
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 4.8))
+    settings = sorted({(r["solver"], r["iterations"], r["ls_iterations"]) for r in rows},
+                      key=lambda k: (k[0], k[1], k[2]))
+    colors = plt.get_cmap("tab10").colors
+    for color, key in zip(colors, settings):
+        for impl, style, shift in (("jax", "-", 0.97), ("warp", "--", 1.03)):
+            sel = sorted((r for r in rows if (r["solver"], r["iterations"], r["ls_iterations"]) == key
+                          and r["impl"] == impl and np.isfinite(r["median_abs_dqpos"])), key=lambda r: r["physics_steps"])
+            if not sel:
+                continue
+            label = f"{impl}, {key[0]} {key[1]} / {key[2]}"
+            ax.plot([r["physics_steps"] for r in sel], [r["median_abs_dqpos"] for r in sel], style, marker="o", ms=3,
+                    color=color, label=label)
+            bx.errorbar([r["physics_steps"] * shift for r in sel],
+                        [r["torso_z_mean_se"][0] - r["torso_z_mean_se_c"][0] for r in sel],
+                        yerr=[r["torso_z_mean_se"][1] for r in sel], fmt=style, marker="o", ms=3, color=color,
+                        capsize=2, label=label)
+    ax.set(xscale="log", yscale="log", xlabel="physics steps from the same states and controls",
+           ylabel="median over worlds of max |qpos - qpos_C|", title="trajectories: MJX against C MuJoCo")
+    bx.axhline(0, color="k", lw=0.8)
+    bx.set(xscale="log", ylim=(-0.15, 0.15), xlabel="physics steps",
+           ylabel="mean torso height - C MuJoCo's (m), bars: s.e. over worlds",
+           title="a statistic: the mean torso height")
+    ax.legend(fontsize=7, ncol=2)
+    fig.suptitle(f"Five ants, {rows[0]['batch']} worlds, random constant controls, each solver setting in "
+                 f"both engines ({rows[0]['device']})", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(args.png, dpi=120)
+    print(f"wrote {args.png}")
+
+
 def bench_c_step(model, task, nstep):
     qpos, ctrl = initial_states(task, 1)
     d = mujoco.MjData(model)
@@ -373,6 +413,9 @@ def main(argv=None):
     a = sub.add_parser("agree", help="MJX's JAX and Warp implementations against C MuJoCo, same states")
     a.add_argument("--batch", type=int, default=8)
     a.add_argument("--horizons", type=int, nargs="+", default=[1, 4, 40, 400], help="physics steps")
+    pa = sub.add_parser("plot-agree", help="the agree lines of a JSON-lines file as a PNG")
+    pa.add_argument("jsonl")
+    pa.add_argument("--png", required=True)
     for q in (s, st, c, a):
         q.add_argument("--config", nargs="+", choices=tuple(CONFIGS), default=list(CONFIGS))
         q.add_argument("--solver", choices=("newton", "cg"), default=None, help="override the task's solver")
@@ -398,12 +441,13 @@ def main(argv=None):
     if argv and argv[0] in ("reproduce", "compare"):
         p.error(f"{argv[0]!r} moved to the studies: evojax-swarm reproduce ant_aggregation "
                 "(or ant_aggregation_variants) --profile quick|default|paper")
-    if not argv or argv[0] not in ("speed", "structure", "check", "agree", "-h", "--help"):
+    if not argv or argv[0] not in ("speed", "structure", "check", "agree", "plot-agree", "-h", "--help"):
         argv = ["speed"] + list(argv)
     args = p.parse_args(argv)
-    out = open(args.out, "a") if args.out else None
+    out = open(args.out, "a") if getattr(args, "out", None) else None
     try:
-        {"speed": speed, "structure": structure, "check": check, "agree": agree}[args.command](args, out)
+        {"speed": speed, "structure": structure, "check": check, "agree": agree,
+         "plot-agree": plot_agree}[args.command](args, out)
     finally:
         if out is not None:
             out.close()
