@@ -10,6 +10,10 @@
 # Runs in the repository root of the device machine, with .gpusite carried (site.txz: mujoco, mujoco-mjx and
 # their wheels unpacked for Python 3.12; jax_md's wheel) and, for Warp, .gpuwarp.
 # Usage: A2D_S=200 ANTS_S=200 HA_S=190 bash benchmarks/gpu_chunk.sh
+# Size: a device call carries at most 64 MiB; the tracked files are 52.8 MiB (2026-12-18), 51 of them under
+# benchmarks/results, which no step here reads. With Warp's parts, leave them behind for the calls (and commit
+# nothing meanwhile): git rm -r -q --cached benchmarks/results; echo /benchmarks/results/ >>.git/info/exclude;
+# afterwards: git reset -q -- benchmarks/results, and drop that line from .git/info/exclude.
 set -u
 A2D_S=${A2D_S:-0}
 ANTS_S=${ANTS_S:-0}
