@@ -66,6 +66,14 @@ def prune_fatbin(elf: bytearray, keep_arch: int = KEEP_ARCH) -> dict[int, int]:
     (kind 1 PTX / 2 ELF, version, entry-header size, payload size, flags, ..., arch at +28).
     """
     off, size = sections(elf)[".nv_fatbin"]
+    tally = prune_region(elf, off, size, keep_arch)
+    if keep_arch not in tally:
+        raise SystemExit(f"error: warp.so has no sm_{keep_arch} cubin")
+    return tally
+
+
+def prune_region(elf: bytearray, off: int, size: int, keep_arch: int = KEEP_ARCH) -> dict[int, int]:
+    """:func:`prune_fatbin` on the fat binary at ``elf[off:off + size]``."""
     pos, end, tally = off, off + size, {}
     while pos < end:
         magic, _ver, hsize, fsize = struct.unpack_from("<IHHQ", elf, pos)
@@ -83,8 +91,6 @@ def prune_fatbin(elf: bytearray, keep_arch: int = KEEP_ARCH) -> dict[int, int]:
                 tally[arch] = tally.get(arch, 0) + esize
             p += ehsize + esize
         pos = stop
-    if keep_arch not in tally:
-        raise SystemExit(f"error: warp.so has no sm_{keep_arch} cubin")
     return tally
 
 

@@ -13,6 +13,7 @@ import dataclasses
 import json
 import math
 import shutil
+import sys
 from pathlib import Path
 
 import jax
@@ -702,3 +703,82 @@ def test_the_study_records_fig5_from_the_post_evaluation(tmp_path, quick, monkey
     best = json.loads((out / "evolution" / "post.jsonl").read_text())
     np.testing.assert_allclose(float(mean_pair_distance(tracks.xy[0, -1])), best["post_spread"], rtol=1e-4)
     assert (out / "tracks.png").stat().st_size > 1000
+
+
+def _bench_module(name: str):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(f"bench_{name}", RESULTS.parent / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_pack_warp_zeroes_every_cubin_but_sm90_and_reassembles(tmp_path):
+    """``benchmarks/pack_warp.py``: in a fat binary only the sm_90 cubins keep their bytes (PTX and
+    headers untouched, layout unchanged); the parts it cuts join back to the archive's sha256."""
+    import hashlib
+    import struct
+
+    pack = _bench_module("pack_warp")
+
+    def entry(kind, arch, payload):
+        head = bytearray(64)
+        struct.pack_into("<HHIQ", head, 0, kind, 1, 64, len(payload))
+        struct.pack_into("<I", head, 28, arch)
+        return bytes(head) + payload
+
+    def blob(*entries):
+        body = b"".join(entries)
+        return struct.pack("<IHHQ", pack.FATBIN_MAGIC, 1, 16, len(body)) + body
+
+    payloads = {(2, 80): b"\x11" * 40, (2, 90): b"\x22" * 48, (1, 75): b"\x33" * 24, (2, 120): b"\x44" * 8}
+    region = (blob(*(entry(k, a, p) for (k, a), p in list(payloads.items())[:3])) + bytes(8)  # padding
+              + blob(entry(2, 120, payloads[(2, 120)]), entry(2, 90, payloads[(2, 90)])))
+    elf = bytearray(b"\x7fELF" + bytes(60)) + bytearray(region) + bytearray(b"tail")
+    before = bytes(elf)
+    tally = pack.prune_region(elf, 64, len(region))
+    assert tally == {90: 96, 75: 24, -80: 40, -120: 8}
+    assert len(elf) == len(before) and elf[:64] == before[:64] and elf.endswith(b"tail")
+    assert elf.count(b"\x22" * 48) == 2 and b"\x33" * 24 in elf  # sm_90 cubins and the PTX kept
+    assert b"\x11" not in elf and b"\x44" not in elf  # the other cubins zeroed
+    assert sum(a != b for a, b in zip(elf, before)) <= 48  # nothing else changed
+    assert ".text" in pack.sections(open(sys.executable, "rb").read())  # the ELF section reader
+
+    archive = tmp_path / "warp.txz"
+    archive.write_bytes(bytes(range(256)) * 40)
+    pack.split(str(archive), part_mib=4096 / 2**20)
+    parts = sorted(tmp_path.glob("warp.txz.part*"), key=lambda p: int(p.name.rsplit("part", 1)[1]))
+    assert len(parts) == 3 and all(p.stat().st_size <= 4096 for p in parts)
+    joined = b"".join(p.read_bytes() for p in parts)
+    assert (tmp_path / "warp.txz.sha256").read_text().split()[0] == hashlib.sha256(joined).hexdigest()
+    assert joined == archive.read_bytes()
+
+
+def test_mjx_ants_plot_agree_draws_both_implementations(tmp_path):
+    """``mjx_ants.py plot-agree``: the agree lines of a file as one picture, unfinished (NaN) lines skipped."""
+    bench = _bench_module("mjx_ants")
+    rows = [{"check": "agree", "solver": "cg", "iterations": it, "ls_iterations": 4, "impl": impl,
+             "physics_steps": h, "batch": 4, "device": "cpu", "median_abs_dqpos": float("nan") if h == 40 and it == 8
+             else 1e-3 * h, "torso_z_mean_se": [0.6, 0.01], "torso_z_mean_se_c": [0.61, 0.01]}
+            for it in (4, 8) for impl in ("jax", "warp") for h in (1, 10, 40)]
+    src = tmp_path / "agree.jsonl"
+    src.write_text("".join(json.dumps(r) + "\n" for r in rows) + '{"event": "start"}\n')
+    bench.main(["plot-agree", str(src), "--png", str(tmp_path / "agree.png")])
+    assert (tmp_path / "agree.png").stat().st_size > 10_000
+
+
+# One MJX compile of the five-ant world (26 s CPU): CI's extended step
+@pytest.mark.slow
+@pytest.mark.extended
+def test_mjx_ants_agree_follows_c_mujoco_before_the_contacts(tmp_path):
+    """``mjx_ants.py agree``: from the same states and controls, MJX's first physics steps (in the air)
+    are C MuJoCo's to float32 rounding, and every line names its engine and horizon."""
+    bench = _bench_module("mjx_ants")
+    out = tmp_path / "agree.jsonl"
+    bench.main(["agree", "--config", "after", "--batch", "2", "--horizons", "1", "4", "--out", str(out)])
+    rows = [json.loads(line) for line in out.read_text().splitlines()]
+    jax_rows = [r for r in rows if r["impl"] == "jax"]
+    assert [r["physics_steps"] for r in jax_rows] == [1, 4] and all(r["batch"] == 2 for r in rows)
+    assert all(r["finite"] and r["max_abs_dqpos"] < 1e-5 for r in rows)
+    assert all(abs(r["torso_z_mean_se"][0] - r["torso_z_mean_se_c"][0]) < 1e-4 for r in rows)
