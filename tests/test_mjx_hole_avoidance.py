@@ -88,6 +88,9 @@ def test_registered_with_the_paper_structure(task):
         ({"fall_rule": "wheel"}, "fall_rule"),
         ({"ground_sensor_angles": ()}, "at least one sensor"),
         ({"hole_offset": 0.4}, "does not fit"),
+        ({"formation": "line", "n_agents": 8}, "does not fit"),
+        ({"formation": "line", "n_agents": 8, "e2_chain_angles": 8}, "turned by 45 deg"),
+        ({"e2_chain_angles": -1}, "e2_chain_angles"),
         ({"heterogeneous": True}, "clones one genome"),
         ({"fall_rule": "centroid"}, "needs room_floor"),
         ({"room_floor": True, "drop": 0.1}, "drop"),
@@ -98,6 +101,34 @@ def test_registered_with_the_paper_structure(task):
     HoleAvoidance(drop=0.1)
     with_room = HoleAvoidance(room_floor=True, fall_rule="centroid")
     assert HoleAvoidance().swarm.model.ngeom == with_room.swarm.model.ngeom - 1
+
+
+def test_every_generalization_condition_builds_and_starts_on_the_floor():
+    """Each §4 condition of scenarios/hole_avoidance_generalization.toml is a valid task (the chain of 8
+    starts along a corridor: one of 4 orientations, every s-bot's turret on the floor)."""
+    from evojax_swarm.config import load
+    from evojax_swarm.studies.hole_avoidance import _condition_task
+
+    params = load("hole_avoidance_generalization")["experiment"]
+    base = HoleAvoidance()
+    assert set(params["run"]) <= set(params["conditions"])
+    for name in params["run"]:
+        task = _condition_task(base, params["conditions"][name], params["e2_steps"])
+        assert task.e2_steps == params["e2_steps"], name
+    chain8 = _condition_task(base, params["conditions"]["line 8 flexible"], 10)
+    assert (chain8.n_agents, chain8.e2_chain_angles) == (8, 4)
+    for seed in range(6):
+        qpos = np.asarray(chain8.e2_pose(jax.random.key(seed)), np.float64)
+        adr = int(chain8.swarm.root_qpos[0])  # one free joint: the chain turns about the centre as a whole
+        rest = np.asarray(chain8.swarm.qpos_rest)[adr + 3 : adr + 7]
+        np.testing.assert_allclose(rest, [1, 0, 0, 0], atol=1e-4)  # level at rest
+        w, z = qpos[adr + 3], qpos[adr + 6]
+        yaw = 2 * math.atan2(z, w)
+        angle = math.degrees(yaw) % 90.0
+        assert min(angle, 90.0 - angle) < 1e-3, seed  # along x or y
+        c, s_ = math.cos(yaw), math.sin(yaw)
+        xy = np.asarray(chain8.swarm.formation.positions) @ np.array([[c, s_], [-s_, c]])
+        assert np.all(chain8._start_clearance(xy) > chain8.geometry.turret_radius)
 
 
 def test_scenario_is_the_papers_ga():

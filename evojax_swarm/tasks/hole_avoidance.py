@@ -261,6 +261,10 @@ class HoleAvoidance(CoordinatedMotion):
     obstacles: tuple[tuple[float, float, float], ...] = ()  # §4, Fig. 3c: cylinders (x, y, radius), m
     zone_rule: str = "centroid"  # who visits a zone: the swarm-bot's centroid, or any s-bot ("sbot")
     zones_full: int = 0  # zones worth F_x = 1 (F_x = min(1, visited / zones_full)); 0: all of them (25)
+    # e2's chain orientation: 0, any angle (the paper's evolution); k > 0, one of k angles 360°/k apart from the
+    # +x axis (§4's chain of 8, too long to turn freely between the holes, starts along a corridor: the paper does
+    # not say where it starts)
+    e2_chain_angles: int = 0
 
     ranges = {
         "e1_steps": Range(lo=1, hi=10**6),
@@ -320,11 +324,23 @@ class HoleAvoidance(CoordinatedMotion):
                 f"(side {self.arena_size}) without overlapping each other"
             )
         super().__post_init__()
-        # The e2 start (arena centre, any chain orientation) must be on the floor.
-        reach = max(math.hypot(x, y) for x, y in self.swarm.formation.positions)
-        clear = min(self.arena_size / 2, math.sqrt(2) * (self.hole_offset - half) if half > 0 else math.inf)
-        if reach >= clear:
-            raise ValueError(f"the swarm-bot (radius {reach:.3f} m) does not fit between the holes at the arena centre")
+        # The e2 start (arena centre, any chain orientation or one of e2_chain_angles) must be on the floor.
+        if self.e2_chain_angles < 0:
+            raise ValueError(f"e2_chain_angles must be >= 0, got {self.e2_chain_angles}")
+        positions = np.asarray(self.swarm.formation.positions, np.float64)
+        if self.e2_chain_angles == 0:
+            reach = float(np.max(np.hypot(positions[:, 0], positions[:, 1])))
+            clear = min(self.arena_size / 2, math.sqrt(2) * (self.hole_offset - half) if half > 0 else math.inf)
+            if reach >= clear:
+                raise ValueError(f"the swarm-bot (radius {reach:.3f} m) does not fit between the holes at the arena "
+                                 "centre in every orientation (e2_chain_angles = 4 starts it along a corridor)")
+        else:
+            for k in range(self.e2_chain_angles):
+                a = 2 * math.pi * k / self.e2_chain_angles
+                p = positions @ np.array([[math.cos(a), math.sin(a)], [-math.sin(a), math.cos(a)]])
+                if not np.all(self._start_clearance(p) > self.geometry.turret_radius):
+                    raise ValueError(f"the swarm-bot turned by {math.degrees(a):.0f} deg at the arena centre is "
+                                     "not wholly on the floor")
 
     # -- structure ------------------------------------------------------------------
     @property
@@ -450,13 +466,25 @@ class HoleAvoidance(CoordinatedMotion):
         gone = jax.vmap(lambda p: floor_distance(p, *arena))(xy) > self.geometry.turret_radius
         return jnp.any(gone) | centroid_off
 
+    def _start_clearance(self, points: np.ndarray) -> np.ndarray:
+        """f64[n]: distance from each point f64[n, 2] to the nearest hole or the arena's border."""
+        border = self.arena_size / 2 - np.max(np.abs(points), axis=1)
+        if self.hole_size <= 0:
+            return border
+        a, h = np.abs(points), self.hole_size / 2  # the holes are symmetric: fold into the first quadrant
+        hole = np.linalg.norm(np.maximum(np.abs(a - self.hole_offset) - h, 0.0), axis=1)
+        return np.minimum(border, hole)
+
     # -- the world ----------------------------------------------------------------
     def e2_pose(self, key: Array) -> Array:
-        """f32[nq]: the rest pose turned by a random angle about the arena centre, every
-        chassis with the same random world heading."""
+        """f32[nq]: the rest pose turned by a random angle about the arena centre (any, or one of
+        ``e2_chain_angles``), every chassis with the same random world heading."""
         sw = self.swarm
         k_chain, k_heading = jax.random.split(key)
-        chain = jax.random.uniform(k_chain, (), minval=-math.pi, maxval=math.pi)
+        if self.e2_chain_angles:
+            chain = (2 * math.pi / self.e2_chain_angles) * jax.random.randint(k_chain, (), 0, self.e2_chain_angles)
+        else:
+            chain = jax.random.uniform(k_chain, (), minval=-math.pi, maxval=math.pi)
         heading = jax.random.uniform(k_heading, (), minval=-math.pi, maxval=math.pi)
         qpos = jnp.asarray(sw.qpos_rest, jnp.float32)
         c, s = jnp.cos(chain), jnp.sin(chain)
