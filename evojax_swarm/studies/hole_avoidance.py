@@ -258,7 +258,7 @@ def _write_generalization(out_dir: Path, records: list[dict], paths: dict, base_
         ax.set_xticks([])
         ax.set_yticks([])
     fig.tight_layout()
-    fig.savefig(out_dir / "generalization.png", dpi=120)
+    fig.savefig(out_dir / "generalization.png", dpi=120, bbox_inches="tight")  # the two-line titles
 
 
 def _split_overrides(ctx: StudyContext) -> tuple[StudyContext, StudyContext]:
