@@ -220,9 +220,9 @@ def agree(args, out):
             engines["warp"] = (lambda d, n, wmx=wmx: jax.vmap(
                 lambda d: jax.lax.scan(lambda d, _: (mjx.step(wmx, d), None), d, None, length=n)[0])(d), wdata)
         for impl, (step, d) in engines.items():
-            done = 0
+            step, done = jax.jit(step, static_argnums=1), 0
             for i, h in enumerate(horizons):
-                d = jax.jit(step, static_argnums=1)(d, h - done)
+                d = step(d, h - done)
                 done = h
                 q = np.asarray(d.qpos, np.float64)
                 err = np.abs(q - ref[i]).max(axis=1)
@@ -235,8 +235,9 @@ def agree(args, out):
 
 
 def plot_agree(args, out):
-    """The lines of ``agree`` runs (``--jsonl``) as a picture: median |qpos - qpos_C| over the worlds against
-    physics steps, one colour per solver setting, JAX solid and Warp dashed."""
+    """The lines of ``agree`` runs in ``jsonl`` as a picture: median |qpos - qpos_C| over the worlds against
+    physics steps, and the mean torso height's difference from C MuJoCo's; one colour per solver setting, JAX
+    solid and Warp dashed."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -244,8 +245,7 @@ def plot_agree(args, out):
 
     rows = [json.loads(line) for line in open(args.jsonl) if '"check": "agree"' in line]
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 4.8))
-    settings = sorted({(r["solver"], r["iterations"], r["ls_iterations"]) for r in rows},
-                      key=lambda k: (k[0], k[1], k[2]))
+    settings = sorted({(r["solver"], r["iterations"], r["ls_iterations"]) for r in rows})
     colors = plt.get_cmap("tab10").colors
     for color, key in zip(colors, settings):
         for impl, style, shift in (("jax", "-", 0.97), ("warp", "--", 1.03)):
