@@ -6,10 +6,13 @@
 #      rollout on all cores, in the same run ($OUT/ants_speed.jsonl; ANTS_CONFIGS, default "after after_pairs4"),
 #      and with Warp, its agreement with C MuJoCo ($OUT/ants_agree.jsonl);
 #   3. the hole-avoidance paper evolution on physics holes (issue 20), for the HA_S seconds left, resumed from
-#      .gpurun/ha when that folder travelled back in (carry it) and returned as $OUT/ha.tgz.
+#      .gpurun/ha when that folder travelled back in (carry it) and returned as $OUT/ha.tgz;
+#   4. the Morphobots' T_1/2 against N at N = 4096 and 8192 (issue 21, Fig. 6G-H), if MSC_S > 60: the committed
+#      CPU run (N = 64 ... 2048, benchmarks/results/morphobots_scaling) resumed in .gpurun/msc, each size written
+#      when it is done (a size cut short is run again by the next call), returned as $OUT/msc.tgz.
 # Runs in the repository root of the device machine, with .gpusite carried (site.txz: mujoco, mujoco-mjx and
 # their wheels unpacked for Python 3.12; jax_md's wheel) and, for Warp, .gpuwarp.
-# Usage: A2D_S=200 ANTS_S=200 HA_S=190 bash benchmarks/gpu_chunk.sh
+# Usage: A2D_S=200 ANTS_S=200 HA_S=190 MSC_S=0 bash benchmarks/gpu_chunk.sh
 # Size: a device call carries at most 64 MiB; the tracked files are 52.8 MiB (2026-12-18), 51 of them under
 # benchmarks/results, which no step here reads. With Warp's parts, leave them behind for the calls (and commit
 # nothing meanwhile): git rm -r -q --cached benchmarks/results; echo /benchmarks/results/ >>.git/info/exclude;
@@ -18,6 +21,7 @@ set -u
 A2D_S=${A2D_S:-0}
 ANTS_S=${ANTS_S:-0}
 HA_S=${HA_S:-0}
+MSC_S=${MSC_S:-0}
 OUT=${OUT:-/tmp/out}
 mkdir -p /tmp/site "$OUT"
 python3 -c "import tarfile; tarfile.open('.gpusite/site.txz').extractall('/tmp/site')" || exit 1
@@ -63,4 +67,13 @@ if [ "$HA_S" -gt 120 ]; then
     --set budget_s=$((HA_S - 90)) --set chunk=5 --set 'experiment.run=[]' >"$OUT/ha.log" 2>&1
   echo "hole avoidance: rc $?"; tail -30 "$OUT/ha.log"
   tar czf "$OUT/ha.tgz" .gpurun/ha
+fi
+if [ "$MSC_S" -gt 60 ]; then
+  [ -d .gpurun/msc ] || cp -r benchmarks/results/morphobots_scaling .gpurun/msc
+  # chunks of 50 s at N = 64 (3200 s simulated at 4096) so that the wall-clock budget is checked often
+  timeout "$MSC_S" python3 -m evojax_swarm.cli reproduce morphobots_scaling --resume .gpurun/msc \
+    --set 'experiment.sizes=[4096,8192]' --set experiment.chunk=50 --set experiment.max_wall_s_per_size=$((MSC_S - 45)) \
+    >"$OUT/msc.log" 2>&1
+  echo "morphobots scaling: rc $?"; tail -12 "$OUT/msc.log"
+  tar czf "$OUT/msc.tgz" .gpurun/msc
 fi
