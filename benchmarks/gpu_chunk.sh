@@ -13,10 +13,11 @@
 # Runs in the repository root of the device machine, with .gpusite carried (site.txz: mujoco, mujoco-mjx and
 # their wheels unpacked for Python 3.12; jax_md's wheel) and, for Warp, .gpuwarp.
 # Usage: A2D_S=200 ANTS_S=200 HA_S=190 MSC_S=0 bash benchmarks/gpu_chunk.sh
-# Size: a device call carries at most 64 MiB; the tracked files are 52.8 MiB (2026-12-18), 51 of them under
-# benchmarks/results, which no step here reads. With Warp's parts, leave them behind for the calls (and commit
-# nothing meanwhile): git rm -r -q --cached benchmarks/results; echo /benchmarks/results/ >>.git/info/exclude;
-# afterwards: git reset -q -- benchmarks/results, and drop that line from .git/info/exclude.
+# Size: a device call carries at most 64 MiB; the tracked files are 53.8 MiB (2026-12-18), 52 of them under
+# benchmarks/results, which only step 4 reads. With Warp, leave them behind for the call (and commit nothing
+# meanwhile): git rm -r -q --cached benchmarks/results; echo /benchmarks/results/ >>.git/info/exclude;
+# afterwards: git reset -q -- benchmarks/results, and drop that line from .git/info/exclude. Then Warp whole
+# (56.4 MiB) and .gpusite/site.txz (5.4 MiB; carry that file alone, jax_md's wheel stays: A2D_S=0) fit one call.
 set -u
 A2D_S=${A2D_S:-0}
 ANTS_S=${ANTS_S:-0}
@@ -25,8 +26,12 @@ MSC_S=${MSC_S:-0}
 OUT=${OUT:-/tmp/out}
 mkdir -p /tmp/site "$OUT"
 python3 -c "import tarfile; tarfile.open('.gpusite/site.txz').extractall('/tmp/site')" || exit 1
-# Warp arrives in parts over consecutive calls (benchmarks/pack_warp.py): keep each part, unpack once all match
+# Warp comes whole (.gpuwarp/warp.txz, pack_warp.py --no-split: it fits one call beside .gpusite/site.txz and a
+# tree without benchmarks/results), or in parts over consecutive calls: keep each part, unpack once all match
 impls=jax
+if [ -f .gpuwarp/warp.txz ] && [ ! -d /tmp/site/warp ]; then
+  python3 -c "import tarfile; tarfile.open('.gpuwarp/warp.txz').extractall('/tmp/site')"
+fi
 mkdir -p .gpurun/warp
 cp .gpuwarp*/warp.txz.part* .gpuwarp*/warp.txz.sha256 .gpurun/warp/ 2>/dev/null
 if [ -f .gpurun/warp/warp.txz.sha256 ] && [ ! -d /tmp/site/warp ]; then

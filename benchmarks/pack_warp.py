@@ -10,19 +10,21 @@ in statically, and a fat binary of Warp's own CUDA kernels for sm_75 ... sm_120,
   kernels: MJX's ``put_model``/``make_data`` only allocate on Warp's CPU device, and on the GPU nothing
   runs there; checked on this CPU with the library removed);
 - ``warp.so`` with the payload of every cubin in ``.nv_fatbin`` set to zeros except sm_90's (H100 and
-  H200), which is the one a Hopper GPU loads; PTX, headers and sizes are untouched, so the layout and
-  every offset are the original's;
+  H200), which is the one a Hopper GPU loads, and the PTX beside an sm_90 cubin zeroed too (the driver
+  loads the matching cubin, never that PTX); headers and sizes are untouched, so the layout and every
+  offset are the original's;
 
 in one tar, xz with an x86 branch filter and a 400 MiB dictionary (NVRTC's code repeats at long range).
 The benchmark's numbers are therefore those of the released wheel's sm_90 kernels.
 
-That is still 56.6 MiB (1.20.1), which with the working tree and ``.gpusite`` is over the limit, so the
-archive is cut into parts (``--part-mib``) with its sha256 beside them, carried in consecutive calls to
-one warm machine: ``benchmarks/gpu_chunk.sh`` keeps each part it is given in ``.gpurun/warp`` and
-unpacks Warp once the parts it holds match the sha256. Usage (CPU, ~6 min)::
+That is 53.0 MiB (1.20.1; 56.6 with the PTX): with ``.gpusite/site.txz`` and the tree without
+``benchmarks/results`` (``benchmarks/gpu_chunk.sh`` says how to leave it behind for a call) it fits one
+call whole (``--no-split``). Where it does not, the archive is cut into parts (``--part-mib``) with its
+sha256 beside them, carried in consecutive calls to one warm machine: ``gpu_chunk.sh`` keeps each part it
+is given in ``.gpurun/warp`` and unpacks Warp once the parts it holds match the sha256. Usage (CPU, ~6 min)::
 
-    python benchmarks/pack_warp.py --out .gpuwarp/warp.txz --part-mib 40
-    # call 1 carries .gpusite .gpuwarp/warp.txz.sha256 .gpuwarp/warp.txz.part1, call 2 the same with part2
+    python benchmarks/pack_warp.py --out .gpuwarp/warp.txz --no-split    # one call carries .gpuwarp
+    python benchmarks/pack_warp.py --out .gpuwarp/warp.txz --part-mib 40  # or call 1 carries .part1, ...
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ FATBIN_MAGIC = 0xBA55ED50
 ELF_CUBIN = 2
 #: kept: the Hopper cubins (H100, H200)
 KEEP_ARCH = 90
-SKIP = ("warp/examples/", "warp/tests/", "warp/bin/warp-clang.so")
+SKIP = ("warp/examples/", "warp/tests/", "warp/bin/warp-clang.so", "warp/__init__.pyi")
 
 
 def sections(elf: bytes) -> dict[str, tuple[int, int]]:
@@ -58,40 +60,45 @@ def sections(elf: bytes) -> dict[str, tuple[int, int]]:
     return out
 
 
-def prune_fatbin(elf: bytearray, keep_arch: int = KEEP_ARCH) -> dict[int, int]:
-    """Zero, in place, every cubin payload of ``.nv_fatbin`` whose arch is not ``keep_arch``.
+def prune_fatbin(elf: bytearray, keep_arch: int = KEEP_ARCH) -> tuple[dict[str, int], dict[str, int]]:
+    """Zero, in place, what a GPU of ``keep_arch`` never loads from ``.nv_fatbin``: every cubin of another
+    arch, and the PTX of every blob that holds a ``keep_arch`` cubin (the driver takes the matching cubin
+    over any PTX; a blob without one keeps its PTX, which the driver could compile).
 
-    Returns bytes per arch kept (positive) and zeroed (negative keys). Fat binary layout: blobs of a
-    16-byte header (magic, version, header size, payload size), each payload a run of entries
+    Returns bytes kept and zeroed, each keyed ``sm_<arch>`` (cubins) or ``ptx_<arch>``. Fat binary layout:
+    blobs of a 16-byte header (magic, version, header size, payload size), each payload a run of entries
     (kind 1 PTX / 2 ELF, version, entry-header size, payload size, flags, ..., arch at +28).
     """
     off, size = sections(elf)[".nv_fatbin"]
-    tally = prune_region(elf, off, size, keep_arch)
-    if keep_arch not in tally:
+    kept, zeroed = prune_region(elf, off, size, keep_arch)
+    if f"sm_{keep_arch}" not in kept:
         raise SystemExit(f"error: warp.so has no sm_{keep_arch} cubin")
-    return tally
+    return kept, zeroed
 
 
-def prune_region(elf: bytearray, off: int, size: int, keep_arch: int = KEEP_ARCH) -> dict[int, int]:
+def prune_region(elf: bytearray, off: int, size: int, keep_arch: int = KEEP_ARCH):
     """:func:`prune_fatbin` on the fat binary at ``elf[off:off + size]``."""
-    pos, end, tally = off, off + size, {}
+    pos, end, kept, zeroed = off, off + size, {}, {}
     while pos < end:
         magic, _ver, hsize, fsize = struct.unpack_from("<IHHQ", elf, pos)
         if magic != FATBIN_MAGIC:  # blobs are 8-byte aligned, padding between them
             pos += 8
             continue
-        p, stop = pos + hsize, pos + hsize + fsize
+        p, stop, entries = pos + hsize, pos + hsize + fsize, []
         while p < stop:
             kind, _ever, ehsize, esize = struct.unpack_from("<HHIQ", elf, p)
-            arch = struct.unpack_from("<I", elf, p + 28)[0]
-            if kind == ELF_CUBIN and arch != keep_arch:
-                elf[p + ehsize:p + ehsize + esize] = bytes(esize)
-                tally[-arch] = tally.get(-arch, 0) + esize
-            else:
-                tally[arch] = tally.get(arch, 0) + esize
+            entries.append((kind, struct.unpack_from("<I", elf, p + 28)[0], p + ehsize, esize))
             p += ehsize + esize
+        has_keep = any(kind == ELF_CUBIN and arch == keep_arch for kind, arch, _, _ in entries)
+        for kind, arch, start, esize in entries:
+            name = f"{'sm' if kind == ELF_CUBIN else 'ptx'}_{arch}"
+            if arch != keep_arch and (kind == ELF_CUBIN or has_keep):
+                elf[start:start + esize] = bytes(esize)
+                zeroed[name] = zeroed.get(name, 0) + esize
+            else:
+                kept[name] = kept.get(name, 0) + esize
         pos = stop
-    return tally
+    return kept, zeroed
 
 
 def download(version: str, where: str) -> str:
@@ -112,10 +119,9 @@ def pack(wheel: str, out: str) -> None:
             data = z.read(info)
             if info.filename == "warp/bin/warp.so":
                 data = bytearray(data)
-                tally = prune_fatbin(data)
-                print("warp.so fat binary, MiB kept per arch:",
-                      {k: round(v / 2**20, 1) for k, v in sorted(tally.items()) if k > 0},
-                      "zeroed:", round(sum(v for k, v in tally.items() if k < 0) / 2**20, 1), flush=True)
+                kept, zeroed = prune_fatbin(data)
+                print("warp.so fat binary, MiB kept:", {k: round(v / 2**20, 2) for k, v in sorted(kept.items())},
+                      "zeroed:", {k: round(v / 2**20, 2) for k, v in sorted(zeroed.items())}, flush=True)
             t = tarfile.TarInfo(info.filename)
             t.size, t.mode = len(data), 0o755 if info.filename.endswith(".so") else 0o644
             tar.addfile(t, io.BytesIO(bytes(data)))
@@ -141,6 +147,8 @@ def main(argv=None) -> None:
     p.add_argument("--out", default=".gpuwarp/warp.txz")
     p.add_argument("--part-mib", type=float, default=40.0, help="cut the archive into parts of this size")
     p.add_argument("--split-only", action="store_true", help="only cut an existing --out into parts")
+    p.add_argument("--no-split", action="store_true", help="one archive, no parts (it fits one call beside a "
+                   "tree without benchmarks/results and .gpusite/site.txz)")
     args = p.parse_args(argv)
     if not args.split_only:
         if args.wheel:
@@ -148,7 +156,8 @@ def main(argv=None) -> None:
         else:
             with tempfile.TemporaryDirectory() as tmp:
                 pack(download(args.version, tmp), args.out)
-    split(args.out, args.part_mib)
+    if not args.no_split:
+        split(args.out, args.part_mib)
 
 
 if __name__ == "__main__":

@@ -715,8 +715,9 @@ def _bench_module(name: str):
 
 
 def test_pack_warp_zeroes_every_cubin_but_sm90_and_reassembles(tmp_path):
-    """``benchmarks/pack_warp.py``: in a fat binary only the sm_90 cubins keep their bytes (PTX and
-    headers untouched, layout unchanged); the parts it cuts join back to the archive's sha256."""
+    """``benchmarks/pack_warp.py``: in a fat binary only the sm_90 cubins keep their bytes, and the PTX
+    of a blob without an sm_90 cubin (headers untouched, layout unchanged); the parts it cuts join back
+    to the archive's sha256."""
     import hashlib
     import struct
 
@@ -732,17 +733,19 @@ def test_pack_warp_zeroes_every_cubin_but_sm90_and_reassembles(tmp_path):
         body = b"".join(entries)
         return struct.pack("<IHHQ", pack.FATBIN_MAGIC, 1, 16, len(body)) + body
 
-    payloads = {(2, 80): b"\x11" * 40, (2, 90): b"\x22" * 48, (1, 75): b"\x33" * 24, (2, 120): b"\x44" * 8}
-    region = (blob(*(entry(k, a, p) for (k, a), p in list(payloads.items())[:3])) + bytes(8)  # padding
-              + blob(entry(2, 120, payloads[(2, 120)]), entry(2, 90, payloads[(2, 90)])))
+    region = (blob(entry(2, 80, b"\x11" * 40), entry(2, 90, b"\x22" * 48), entry(1, 75, b"\x33" * 24))
+              + bytes(8)  # padding
+              + blob(entry(2, 120, b"\x44" * 8), entry(2, 90, b"\x22" * 48))
+              + blob(entry(1, 75, b"\x55" * 16), entry(2, 80, b"\x11" * 40)))  # no sm_90 cubin: PTX kept
     elf = bytearray(b"\x7fELF" + bytes(60)) + bytearray(region) + bytearray(b"tail")
     before = bytes(elf)
-    tally = pack.prune_region(elf, 64, len(region))
-    assert tally == {90: 96, 75: 24, -80: 40, -120: 8}
+    kept, zeroed = pack.prune_region(elf, 64, len(region))
+    assert kept == {"sm_90": 96, "ptx_75": 16}
+    assert zeroed == {"sm_80": 80, "ptx_75": 24, "sm_120": 8}
     assert len(elf) == len(before) and elf[:64] == before[:64] and elf.endswith(b"tail")
-    assert elf.count(b"\x22" * 48) == 2 and b"\x33" * 24 in elf  # sm_90 cubins and the PTX kept
-    assert b"\x11" not in elf and b"\x44" not in elf  # the other cubins zeroed
-    assert sum(a != b for a, b in zip(elf, before)) <= 48  # nothing else changed
+    assert elf.count(b"\x22" * 48) == 2 and b"\x55" * 16 in elf  # sm_90 cubins, the lone PTX kept
+    assert b"\x11" not in elf and b"\x44" not in elf and b"\x33" not in elf  # the rest zeroed
+    assert sum(a != b for a, b in zip(elf, before)) <= 80 + 24 + 8  # nothing else changed
     assert ".text" in pack.sections(open(sys.executable, "rb").read())  # the ELF section reader
 
     archive = tmp_path / "warp.txz"
