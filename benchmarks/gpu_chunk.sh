@@ -17,7 +17,7 @@
 # benchmarks/results, which only step 4 reads. With Warp, leave them behind for the call (and commit nothing
 # meanwhile): git rm -r -q --cached benchmarks/results; echo /benchmarks/results/ >>.git/info/exclude;
 # afterwards: git reset -q -- benchmarks/results, and drop that line from .git/info/exclude. Then Warp whole
-# (56.4 MiB) and .gpusite/site.txz (5.4 MiB; carry that file alone, jax_md's wheel stays: A2D_S=0) fit one call.
+# (53.0 MiB) and .gpusite (5.8 MiB) fit one call.
 set -u
 A2D_S=${A2D_S:-0}
 ANTS_S=${ANTS_S:-0}
