@@ -10,8 +10,9 @@
 #   4. the Morphobots' T_1/2 against N at N = 4096 and 8192 (issue 21, Fig. 6G-H), if MSC_S > 60: the committed
 #      CPU run (N = 64 ... 2048, benchmarks/results/morphobots_scaling) resumed in .gpurun/msc, each size written
 #      when it is done (a size cut short is run again by the next call), returned as $OUT/msc.tgz.
-# Runs in the repository root of the device machine, with .gpusite carried (benchmarks/pack_gpusite.sh; site.txz: mujoco, mujoco-mjx and
-# their wheels unpacked for Python 3.12; jax_md's wheel) and, for Warp, .gpuwarp.
+# Runs in the repository root of the device machine, with .gpusite carried (built by benchmarks/pack_gpusite.sh:
+# site.txz, mujoco, mujoco-mjx and trimesh unpacked for Python 3.12; jax_md's wheel) and, for Warp, .gpuwarp
+# (benchmarks/pack_warp.py --no-split).
 # Usage: A2D_S=200 ANTS_S=200 HA_S=190 MSC_S=0 bash benchmarks/gpu_chunk.sh
 # Size: a device call carries at most 64 MiB; the tracked files are 53.8 MiB (2026-12-18), 52 of them under
 # benchmarks/results, which only step 4 reads. With Warp, leave them behind for the call (and commit nothing
