@@ -78,7 +78,8 @@ if [ "$MSC_S" -gt 60 ]; then
   [ -d .gpurun/msc ] || cp -r benchmarks/results/morphobots_scaling .gpurun/msc
   # chunks of 50 s at N = 64 (3200 s simulated at 4096) so that the wall-clock budget is checked often
   timeout "$MSC_S" python3 -m evojax_swarm.cli reproduce morphobots_scaling --resume .gpurun/msc \
-    --set 'experiment.sizes=[4096,8192]' --set experiment.chunk=50 --set experiment.max_wall_s_per_size=$((MSC_S - 45)) \
+    --set 'experiment.sizes=[4096,8192]' --set experiment.chunk=50 \
+    --set experiment.max_wall_s_per_size=$((MSC_S - 45)) \
     >"$OUT/msc.log" 2>&1
   echo "morphobots scaling: rc $?"; tail -12 "$OUT/msc.log"
   tar czf "$OUT/msc.tgz" .gpurun/msc

@@ -6,7 +6,7 @@ working tree, but every such wheel is 141-158 MB (``warp/bin/warp.so`` alone is 
 in statically, and a fat binary of Warp's own CUDA kernels for sm_75 ... sm_120, 62 MiB; xz -9 of it is
 78 MB). What the device needs of it is kept whole:
 
-- the Python package without its examples, tests and ``warp-clang.so`` (the LLVM compiler of Warp's CPU
+- the Python package without its examples, tests, type stubs and ``warp-clang.so`` (the LLVM compiler of Warp's CPU
   kernels: MJX's ``put_model``/``make_data`` only allocate on Warp's CPU device, and on the GPU nothing
   runs there; checked on this CPU with the library removed);
 - ``warp.so`` with the payload of every cubin in ``.nv_fatbin`` set to zeros except sm_90's (H100 and
