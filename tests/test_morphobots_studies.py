@@ -156,6 +156,49 @@ def test_scaling_run_in_pieces_keeps_earlier_sizes_with_the_same_physics(tmp_pat
     assert sorted(r["n_agents"] for r in third) == [32, 32]
 
 
+def test_a_phototaxis_run_stopped_by_its_wall_budget_resumes_exactly_from_its_checkpoint(tmp_path):
+    batch = mc.phototaxis_batch(3, 16, mc.DESIGNS, 1)
+    _, t_all, lit_all, info_all = mc.run_phototaxis(batch, 12.0, 1.0, chunk=4.0)
+    ckpt = tmp_path / "state.npz"
+    _, t_cut, _, info_cut = mc.run_phototaxis(batch, 12.0, 1.0, chunk=4.0, max_wall_s=0.0, checkpoint=ckpt)
+    assert not info_cut["complete"] and t_cut[-1] == pytest.approx(4.0) and ckpt.is_file()
+    # the rest in chunks of another length: chunk c still draws from fold_in(key, c)
+    run2, t_res, lit_res, info_res = mc.run_phototaxis(batch, 12.0, 1.0, chunk=8.0, checkpoint=ckpt, resume=True)
+    assert info_all["complete"] and info_res["complete"]
+    np.testing.assert_array_equal(t_res, t_all)
+    np.testing.assert_array_equal(lit_res[:, :4], lit_all[:, :4])
+    assert lit_res.shape == lit_all.shape
+    # the same chunking as the uninterrupted run: bit-identical
+    _, _, _, _ = mc.run_phototaxis(batch, 12.0, 1.0, chunk=4.0, max_wall_s=0.0, checkpoint=ckpt)
+    _, _, lit_same, _ = mc.run_phototaxis(batch, 12.0, 1.0, chunk=4.0, checkpoint=ckpt, resume=True)
+    np.testing.assert_array_equal(lit_same, lit_all)
+    # a checkpoint of another run is refused, naming the file
+    other = mc.phototaxis_batch(4, 16, mc.DESIGNS, 1)
+    with pytest.raises(Exception, match="state.npz is of another run"):
+        mc.run_phototaxis(other, 12.0, 1.0, chunk=4.0, checkpoint=ckpt, resume=True)
+
+
+def test_scaling_resume_continues_a_size_cut_short_instead_of_censoring_it(tmp_path):
+    small = ["experiment.seeds=1", "experiment.sizes=[16]", "experiment.base_duration=40.0", "experiment.chunk=10.0",
+             "experiment.record_dt=5.0", "experiment.threshold=1.0"]  # threshold 1: nobody stops, F stays < 1/2
+
+    def run(*sets, resume=True):
+        p, seed, _ = mc.read_experiment(_ctx(tmp_path, overrides=[*small, *sets]), "scaling",
+                                        morphobots_scaling.ScalingParams)  # fmt: skip
+        return morphobots_scaling.run_sizes(p, seed, tmp_path, resume=resume, draw=False, progress=lambda s: None)
+
+    partial = morphobots_scaling.partial_path(tmp_path, 16)
+    assert run("experiment.max_wall_s_per_size=0.0") == [] and partial.is_file()
+    assert not (tmp_path / "morphobots_scaling.jsonl").exists()
+    records = run()
+    assert not partial.exists() and len(records) == 2
+    assert all(r["simulated_s"] >= 40.0 * 16 / 64 and r["censored"] == 1 for r in records)
+    whole = run(resume=False)
+    for a_, b_ in zip(records, whole):
+        assert a_["simulated_s"] == b_["simulated_s"]
+        np.testing.assert_array_equal(a_["curve_F_mean"], b_["curve_F_mean"])
+
+
 def test_sensitivity_profile_sweeps_settings_in_one_compiled_call(tmp_path):
     sweep = '[{label = "kappa_x4", kappa_factor = 4.0}, {label = "soft", k_rep = 6.25, stopped_mobility = 0.1}]'
     ctx = _ctx(tmp_path, profile="sensitivity",

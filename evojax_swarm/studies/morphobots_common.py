@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
 import json
 import math
 import time
@@ -50,6 +51,7 @@ import numpy as np
 
 from evojax_swarm import struct
 from evojax_swarm.config import ConfigError
+from evojax_swarm.io import checkpoint as ckpt
 from evojax_swarm.io.report import device_label, markdown_table
 from evojax_swarm.physics import active2d as a
 from evojax_swarm.physics.active2d import constants as C
@@ -434,6 +436,22 @@ def _advance(keys, worlds, params, weights, n_records: int, record_every: int):
     return jax.vmap(one)(keys, worlds, params, weights)
 
 
+def _run_fingerprint(run: PhototaxisRun, record_every: int) -> str:
+    """What a checkpoint of :func:`run_phototaxis` must share with the run resuming it:
+    the swarms' parameters, weights and keys (exact on every device), the state's shapes
+    and the recording interval. The chunk length may differ (chunk ``c`` draws from
+    ``fold_in(key, c)`` whatever its length)."""
+    h = hashlib.sha256(str(record_every).encode())
+    leaves = [*jax.tree.leaves((run.params, run.weights)), jax.random.key_data(run.keys)]
+    for leaf in leaves:
+        x = np.asarray(leaf)
+        h.update(f"{x.dtype}{x.shape}".encode())
+        h.update(np.ascontiguousarray(x).tobytes())
+    for leaf in jax.tree.leaves(run.worlds):
+        h.update(f"{np.dtype(leaf.dtype)}{tuple(leaf.shape)}".encode())
+    return h.hexdigest()[:16]
+
+
 def run_phototaxis(
     run: PhototaxisRun,
     duration: float,
@@ -443,37 +461,64 @@ def run_phototaxis(
     stop: Callable[[np.ndarray], bool] | None = None,
     max_wall_s: float = math.inf,
     progress: Callable[[str], None] | None = None,
+    checkpoint: str | Path | None = None,
+    resume: bool = False,
 ):
     """Advance every swarm of ``run`` for up to ``duration`` s, recording F every
     ``record_dt`` s, in compiled chunks of ``chunk`` s (one executable). Stops early
     when ``stop(F_so_far: [B, T])`` is True or after ``max_wall_s`` of wall time.
 
-    Returns ``(run, times: f32[T], lit: f32[B, T], info)``; info has the wall time,
-    compile time, agent-steps/s and the sticky overflow flags, which are checked:
-    an overflowing run raises, naming the capacity to rerun with."""
+    ``checkpoint``: a file the state is written to (atomically) after every chunk; with
+    ``resume`` a checkpoint of the same run (:func:`_run_fingerprint`) is continued from
+    where it stopped, on any device, exactly as an uninterrupted run on that device.
+
+    Returns ``(run, times: f32[T], lit: f32[B, T], info)``; info has the wall time (over
+    every piece), compile time, agent-steps/s, the sticky overflow flags, which are
+    checked (an overflowing run raises, naming the capacity to rerun with), and
+    ``complete``: False when the wall-clock budget cut the run short of ``duration``
+    before ``stop`` held."""
     dt = float(run.params.dt[0])
     record_every = max(1, int(round(record_dt / dt)))
     n_records = max(1, int(round(chunk / (record_every * dt))))
     chunk_s = n_records * record_every * dt
-    n_chunks = max(1, math.ceil(duration / chunk_s - 1e-4))
-    worlds, lit, t0 = run.worlds, [], time.perf_counter()
+    total_records = max(1, math.ceil(duration / (record_every * dt) - 1e-4))
+    worlds, lit, c, wall_before = run.worlds, [], 0, 0.0
+    fingerprint = _run_fingerprint(run, record_every) if checkpoint is not None else None
+    if checkpoint is not None and resume and Path(checkpoint).is_file():
+        meta = ckpt.read_meta(checkpoint)
+        if meta.get("fingerprint") != fingerprint:
+            raise ckpt.CheckpointError(f"checkpoint {checkpoint} is of another run (other parameters, keys or "
+                                       "recording interval); remove it to start over")  # fmt: skip
+        worlds, meta = ckpt.load(checkpoint, run.worlds)
+        lit = [np.asarray(meta["lit"], np.float32)]
+        c, wall_before = int(meta["chunks_done"]), float(meta["wall_s"])
+        if progress is not None:
+            progress(f"  resumed from {checkpoint} at t = {lit[0].shape[1] * record_every * dt:.0f} s")
+    t0 = time.perf_counter()
     compile_s = None
-    for c in range(n_chunks):
+    stopped = False
+    done = sum(x.shape[1] for x in lit)
+    while done < total_records:
+        if lit and stop is not None and stop(np.concatenate(lit, axis=1)):
+            stopped = True
+            break
+        if compile_s is not None and time.perf_counter() - t0 > max_wall_s:  # one chunk at least
+            break
         keys = jax.vmap(lambda k: jax.random.fold_in(k, c))(run.keys)
         tc = time.perf_counter()
-        worlds, f = _advance(keys, worlds, run.params, run.weights, n_records, record_every)
+        worlds, f = _advance(keys, worlds, run.params, run.weights, min(n_records, total_records - done), record_every)
         f = np.asarray(jax.block_until_ready(f))
         if compile_s is None:
             compile_s = time.perf_counter() - tc  # first call: compile + one chunk
-        lit.append(f)
-        so_far = np.concatenate(lit, axis=1)
+        lit, c, done = [np.concatenate([*lit, f], axis=1)], c + 1, done + f.shape[1]
+        if checkpoint is not None:
+            ckpt.save(checkpoint, worlds, {"fingerprint": fingerprint, "chunks_done": c, "lit": lit[0].tolist(),
+                                          "wall_s": wall_before + time.perf_counter() - t0})  # fmt: skip
         if progress is not None:
-            progress(f"  t = {(c + 1) * chunk_s:7.0f} s  F = " + " ".join(f"{x:.2f}" for x in so_far[:, -1]))
-        if stop is not None and stop(so_far):
-            break
-        if time.perf_counter() - t0 > max_wall_s:
-            break
-    wall = time.perf_counter() - t0
+            progress(f"  t = {done * record_every * dt:7.0f} s  F = " + " ".join(f"{x:.2f}" for x in lit[0][:, -1]))
+    else:
+        stopped = stop is not None and bool(lit) and stop(np.concatenate(lit, axis=1))
+    wall = wall_before + time.perf_counter() - t0
     lit = np.concatenate(lit, axis=1)
     times = (np.arange(lit.shape[1]) + 1) * record_every * dt
     overflow = np.asarray(worlds.overflow)
@@ -491,6 +536,8 @@ def run_phototaxis(
         "simulated_s": float(times[-1]),
         "agent_steps_per_s": n_swarms * n_agents * len(times) * record_every / max(wall, 1e-9),
         "overflow": bool(overflow.any()),
+        "complete": stopped or done >= total_records,
+        "chunk_s": chunk_s,
     }
     return struct.replace(run, worlds=worlds), times, lit, info
 

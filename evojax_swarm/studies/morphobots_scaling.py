@@ -30,7 +30,11 @@ rule asks of a claim that fails.
 A run can be made in pieces (the small sizes on a CPU, the large ones on a GPU): with
 ``keep = true`` (or ``--resume``) the sizes already in the output ``.jsonl`` that were
 run with the same physical parameters are kept, only the others are run, and the table
-and figure cover both. Every record carries its mean F(t) curve for that.
+and figure cover both. Every record carries its mean F(t) curve for that. A size's
+state is written after every chunk (``morphobots_scaling_N<n>.partial.npz``); with
+``--resume`` a size the wall-clock budget cut short is continued from it (on any
+device) instead of being recorded as censored, and the sizes after it wait for the
+next piece.
 """
 
 from __future__ import annotations
@@ -53,7 +57,7 @@ from evojax_swarm.tasks.morphobots import (
     scaled_arena,
 )
 
-__all__ = ["ScalingParams", "run", "run_sizes", "sensitivity", "measure", "STUDY"]
+__all__ = ["ScalingParams", "run", "run_sizes", "partial_path", "sensitivity", "measure", "STUDY"]
 
 DESIGNS = mc.DESIGNS
 STEM = "morphobots_scaling"
@@ -176,10 +180,16 @@ def run_sizes(p: ScalingParams, seed: int, out_dir: Path, *, resume: bool = Fals
         arena, spot = scaled_arena(n, arena_diameter=p.arena_diameter, spot_diameter=p.spot_diameter)
         progress(f"scaling: N = {n} (D = {arena:.2f} m, b = {spot:.2f} m), {2 * n_seeds} swarms, horizon {horizon:.0f} s")
         stop = lambda f: bool(np.all(np.max(f, axis=1) >= 0.5))  # noqa: E731
+        partial = partial_path(out_dir, n)
         _, times, lit, info = mc.run_phototaxis(
             batch, horizon, p.record_dt * n / 64, chunk=p.chunk * n / 64, stop=stop,
-            max_wall_s=p.max_wall_s_per_size, progress=progress,
+            max_wall_s=p.max_wall_s_per_size, progress=progress, checkpoint=partial, resume=resume or p.keep,
         )  # fmt: skip
+        if not info["complete"] and resume:
+            progress(f"scaling: N = {n} cut short by the wall-clock budget at t = {times[-1]:.0f} s; its state is "
+                     f"in {partial}: --resume continues it (the sizes after it wait)")  # fmt: skip
+            break
+        partial.unlink(missing_ok=True)
         lit = lit.reshape(len(DESIGNS), n_seeds, -1)
         curves[n] = (times, lit.mean(axis=1, keepdims=True))
         t_diff = _diffusion_half_time(n, p, d_coef)
@@ -201,6 +211,11 @@ def run_sizes(p: ScalingParams, seed: int, out_dir: Path, *, resume: bool = Fals
     if not sizes and records:
         _report(out_dir, p, sorted(curves), records, curves, system, d_coef, draw)
     return records
+
+
+def partial_path(out_dir, n: int) -> Path:
+    """The state of size ``n`` while it runs (removed once the size is done)."""
+    return Path(out_dir) / f"{STEM}_N{n}.partial.npz"
 
 
 def run(ctx: StudyContext) -> dict:
