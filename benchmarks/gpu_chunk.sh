@@ -9,7 +9,8 @@
 #      .gpurun/ha when that folder travelled back in (carry it) and returned as $OUT/ha.tgz;
 #   4. the Morphobots' T_1/2 against N at N = 4096 and 8192 (issue 21, Fig. 6G-H), if MSC_S > 60: the committed
 #      CPU run (N = 64 ... 2048, benchmarks/results/morphobots_scaling) resumed in .gpurun/msc, each size written
-#      when it is done (a size cut short is run again by the next call), returned as $OUT/msc.tgz.
+#      when it is done; a size cut short leaves its state there (morphobots_scaling_N<n>.partial.npz), which the
+#      next call continues when .gpurun/msc is unpacked from $OUT/msc.tgz and carried. Returned as $OUT/msc.tgz.
 # Runs in the repository root of the device machine, with .gpusite carried (built by benchmarks/pack_gpusite.sh:
 # site.txz, mujoco, mujoco-mjx and trimesh unpacked for Python 3.12; jax_md's wheel) and, for Warp, .gpuwarp
 # (benchmarks/pack_warp.py --no-split).
