@@ -482,44 +482,37 @@ def run_phototaxis(
     n_records = max(1, int(round(chunk / (record_every * dt))))
     chunk_s = n_records * record_every * dt
     total_records = max(1, math.ceil(duration / (record_every * dt) - 1e-4))
-    worlds, lit, c, wall_before = run.worlds, [], 0, 0.0
+    worlds, lit, c, wall_before = run.worlds, np.zeros((run.weights.shape[0], 0), np.float32), 0, 0.0
     fingerprint = _run_fingerprint(run, record_every) if checkpoint is not None else None
     if checkpoint is not None and resume and Path(checkpoint).is_file():
-        meta = ckpt.read_meta(checkpoint)
-        if meta.get("fingerprint") != fingerprint:
+        if ckpt.read_meta(checkpoint).get("fingerprint") != fingerprint:
             raise ckpt.CheckpointError(f"checkpoint {checkpoint} is of another run (other parameters, keys or "
                                        "recording interval); remove it to start over")  # fmt: skip
         worlds, meta = ckpt.load(checkpoint, run.worlds)
-        lit = [np.asarray(meta["lit"], np.float32)]
+        lit = np.asarray(meta["lit"], np.float32)
         c, wall_before = int(meta["chunks_done"]), float(meta["wall_s"])
         if progress is not None:
-            progress(f"  resumed from {checkpoint} at t = {lit[0].shape[1] * record_every * dt:.0f} s")
-    t0 = time.perf_counter()
-    compile_s = None
-    stopped = False
-    done = sum(x.shape[1] for x in lit)
-    while done < total_records:
-        if lit and stop is not None and stop(np.concatenate(lit, axis=1)):
-            stopped = True
-            break
+            progress(f"  resumed from {checkpoint} at t = {lit.shape[1] * record_every * dt:.0f} s")
+    stopped = lambda: stop is not None and lit.shape[1] > 0 and stop(lit)  # noqa: E731
+    t0, compile_s = time.perf_counter(), None
+    while lit.shape[1] < total_records and not stopped():
         if compile_s is not None and time.perf_counter() - t0 > max_wall_s:  # one chunk at least
             break
         keys = jax.vmap(lambda k: jax.random.fold_in(k, c))(run.keys)
         tc = time.perf_counter()
-        worlds, f = _advance(keys, worlds, run.params, run.weights, min(n_records, total_records - done), record_every)
+        n = min(n_records, total_records - lit.shape[1])
+        worlds, f = _advance(keys, worlds, run.params, run.weights, n, record_every)
         f = np.asarray(jax.block_until_ready(f))
         if compile_s is None:
             compile_s = time.perf_counter() - tc  # first call: compile + one chunk
-        lit, c, done = [np.concatenate([*lit, f], axis=1)], c + 1, done + f.shape[1]
+        lit, c = np.concatenate([lit, f], axis=1), c + 1
         if checkpoint is not None:
-            ckpt.save(checkpoint, worlds, {"fingerprint": fingerprint, "chunks_done": c, "lit": lit[0].tolist(),
+            ckpt.save(checkpoint, worlds, {"fingerprint": fingerprint, "chunks_done": c, "lit": lit.tolist(),
                                           "wall_s": wall_before + time.perf_counter() - t0})  # fmt: skip
         if progress is not None:
-            progress(f"  t = {done * record_every * dt:7.0f} s  F = " + " ".join(f"{x:.2f}" for x in lit[0][:, -1]))
-    else:
-        stopped = stop is not None and bool(lit) and stop(np.concatenate(lit, axis=1))
+            t_done = lit.shape[1] * record_every * dt
+            progress(f"  t = {t_done:7.0f} s  F = " + " ".join(f"{x:.2f}" for x in lit[:, -1]))
     wall = wall_before + time.perf_counter() - t0
-    lit = np.concatenate(lit, axis=1)
     times = (np.arange(lit.shape[1]) + 1) * record_every * dt
     overflow = np.asarray(worlds.overflow)
     n_swarms, n_agents = worlds.position.shape[:2]
@@ -536,7 +529,7 @@ def run_phototaxis(
         "simulated_s": float(times[-1]),
         "agent_steps_per_s": n_swarms * n_agents * len(times) * record_every / max(wall, 1e-9),
         "overflow": bool(overflow.any()),
-        "complete": stopped or done >= total_records,
+        "complete": lit.shape[1] >= total_records or bool(stopped()),
         "chunk_s": chunk_s,
     }
     return struct.replace(run, worlds=worlds), times, lit, info
