@@ -9,7 +9,7 @@ import pytest
 from evojax_swarm import cli
 from evojax_swarm.studies import STUDIES
 from evojax_swarm.studies.base import Claim, Sample, interval95, verdict
-from evojax_swarm.studies.runner import fidelity_table, latest_rows
+from evojax_swarm.studies.runner import fidelity_table, latest_rows, study_record
 
 BUILT = sorted(name for name, s in STUDIES.items() if s.run is not None)
 # The MJX studies' quick runs cost two to four MJX compiles each (1-2 min apiece on 2 cores);
@@ -60,6 +60,18 @@ def test_quick_profile_runs_and_writes_every_claim(tmp_path, name):
     assert cli.main(["reproduce", name, "--measure-only", "--out", str(out), "--quiet"]) == 0
     again = [json.loads(x) for x in (out / "fidelity.jsonl").read_text().splitlines()]
     assert [r["ours"] for r in again] == [r["ours"] for r in rows]
+
+
+def test_a_resumed_study_keeps_each_piece_and_names_every_device():
+    one = study_record("s", "default", {}, {"device": "cpu:cpu", "command": "a", "wall_s": 10.0, "date": "d1"})
+    assert one["wall_s"] == 10.0 and one["device"] == "cpu:cpu" and len(one["pieces"]) == 1
+    two = study_record("s", "default", one, {"device": "gpu:H100", "command": "b", "wall_s": 2.5, "date": "d2"})
+    assert two["wall_s"] == 12.5 and two["device"] == "cpu:cpu + gpu:H100" and two["command"] == "b"
+    assert [p["wall_s"] for p in two["pieces"]] == [10.0, 2.5]
+    # a record of the older format (no pieces) counts as one piece
+    old = {"study": "s", "profile": "default", "device": "cpu:cpu", "command": "a", "wall_s": 7.0}
+    again = study_record("s", "default", old, {"device": "cpu:cpu", "command": "b", "wall_s": 1.0, "date": "d"})
+    assert again["wall_s"] == 8.0 and again["device"] == "cpu:cpu" and len(again["pieces"]) == 2
 
 
 def test_verdict_rule():

@@ -112,10 +112,26 @@ def reproduce(study: Study, ctx: StudyContext) -> list[dict]:
                           f"not {ctx.profile!r}")  # fmt: skip
     t0 = time.perf_counter()
     study.run(ctx)
-    wall = time.perf_counter() - t0 + float(before.get("wall_s") or 0.0)  # a resumed study adds its time
-    record.write_text(json.dumps({"study": study.name, "profile": ctx.profile, "device": device_label(),
-                                  "command": command_line(), "wall_s": wall}, indent=1) + "\n")  # fmt: skip
+    piece = {"device": device_label(), "command": command_line(), "wall_s": time.perf_counter() - t0,
+             "date": time.strftime("%Y-%m-%d")}  # fmt: skip
+    record.write_text(json.dumps(study_record(study.name, ctx.profile, before, piece), indent=1) + "\n")
     return measure(study, ctx.out_dir)
+
+
+def study_record(name: str, profile: str, before: dict, piece: dict) -> dict:
+    """``study.json`` after one more piece of a study (``before``: the record it resumed, or ``{}``).
+
+    Every piece keeps its own device, command, wall time and date under ``pieces``; ``wall_s`` is their
+    sum (the study's compute time, which a resumed study spreads over several runs, perhaps on several
+    devices) and ``device`` names every device that ran a piece, in order, joined by `` + ``.
+    """
+    pieces = list(before.get("pieces") or [])
+    if before and not pieces:  # a record written before pieces were kept: it was one piece
+        pieces = [{k: before.get(k) for k in ("device", "command", "wall_s")}]
+    pieces.append(piece)
+    devices = list(dict.fromkeys(p["device"] for p in pieces if p.get("device")))
+    return {"study": name, "profile": profile, "device": " + ".join(devices), "command": piece["command"],
+            "wall_s": sum(float(p.get("wall_s") or 0.0) for p in pieces), "pieces": pieces}  # fmt: skip
 
 
 def measure(study: Study, out_dir: Path, *, profile: str | None = None, device: str | None = None,
