@@ -44,7 +44,8 @@ def pytest_configure(config):
 
 #: the registry-driven runs (every study's quick profile, every task's compiled generation) are
 #: the suite's longest single tests: handed out first, so that no worker starts one at the end
-_LONG_FIRST = ("test_quick_profile_runs_and_writes_every_claim", "test_one_compiled_generation_and_no_recompile")
+_LONG_FIRST = ("test_quick_profile_runs_and_writes_every_claim", "test_one_compiled_generation_and_no_recompile",
+               "test_padded_run_matches_one_device", "test_sharded_population_matches_one_device")
 
 
 def pytest_collection_modifyitems(config, items):

@@ -12,7 +12,8 @@ from evojax_swarm.physics.active2d import dynamics, forces
 R = C.MORPHOBOT_RADIUS
 
 
-@pytest.mark.parametrize("capacity", [3, 4])
+# capacity 4 (the default) changes only the width of the runs: CI's extended step
+@pytest.mark.parametrize("capacity", [3, pytest.param(4, marks=[pytest.mark.slow, pytest.mark.extended])])
 def test_fused_pass_matches_windowed(capacity):
     n = 300
     side = float(np.sqrt(n * np.pi * R**2 / 0.6))

@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from evojax_swarm import Trainer, experiment, make_strategy, struct
+from evojax_swarm import experiment, struct
 from evojax_swarm.physics import active2d as a
 from evojax_swarm.tasks import TASKS
 from evojax_swarm.tasks import social_learning as sl
@@ -44,17 +44,6 @@ def test_phototaxis_is_registered_with_the_papers_perceptron():
     assert scaled_arena(256) == pytest.approx((3.0, 0.72))
 
 
-def test_phototaxis_task_trains_one_compiled_generation():
-    task = _small_task()
-    strategy = make_strategy("ga", dim=task.dim, pop_size=4, n_parents=2, encoding="binary", bits=8, lo=-1.0, hi=1.0)
-    trainer = Trainer(strategy, task, chunk=2)
-    state, hist = trainer.run(trainer.init(jax.random.key(0)), 3)  # a full chunk and a shorter one
-    assert trainer.compiled_chunks == 1
-    assert np.all(np.isfinite(hist["fitness_best"]))
-    assert np.all((hist["mean/lit_fraction"] >= 0) & (hist["mean/lit_fraction"] <= 1))
-    assert np.all(hist["mean/overflow"] == 0)
-
-
 def test_phototaxis_fitness_rewards_stopping_in_the_light():
     task = _small_task(n_steps=150)
     run = jax.jit(jax.vmap(task.evaluate, (None, 0)))
@@ -62,6 +51,9 @@ def test_phototaxis_fitness_rewards_stopping_in_the_light():
     ev = run(jax.random.key(3), thetas)
     assert float(ev.fitness[0, 0]) > float(ev.fitness[1, 0])
     np.testing.assert_allclose(ev.fitness, ev.components["lit_fraction"])
+    lit = np.asarray(ev.components["lit_fraction"])
+    assert np.all((lit >= 0) & (lit <= 1)) and np.all(np.asarray(ev.components["overflow"]) == 0)
+    # one compiled generation through the trainer, and none on the next: tests/test_tasks.py
 
 
 def test_a_sweep_over_traced_physics_is_one_compile():

@@ -42,6 +42,7 @@ ground sensors' noise, the wheel speed on our wheel radius) is listed in
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import time
@@ -97,6 +98,45 @@ CLAIMS: tuple[Claim, ...] = (
 )  # fmt: skip
 
 
+@functools.lru_cache(maxsize=None)
+def _vertex_graph(arena_size: float, hole_size: float, hole_offset: float, zone_size: float):
+    """:func:`exploration_bound`'s graph for one arena: the admissible vertices of the zone grid (the
+    centre first), for each the straight moves to the others that cross no hole or border, with
+    length, heading and the zones they touch, and the zones the centre touches."""
+    half, n = arena_size / 2, int(round(arena_size / zone_size))
+    holes = [(sx * hole_offset, sy * hole_offset) for sx in (-1, 1) for sy in (-1, 1)] if hole_size > 0 else []
+
+    def admissible(x, y, eps=1e-9):  # elementwise over arrays of points
+        ok = (np.abs(x) <= half + eps) & (np.abs(y) <= half + eps)
+        for hx, hy in holes:
+            ok = ok & ~((np.abs(x - hx) < hole_size / 2 - eps) & (np.abs(y - hy) < hole_size / 2 - eps))
+        return ok
+
+    def samples(p, q):  # points every 5 mm along the segment, ends included
+        t = np.linspace(0.0, 1.0, max(2, int(math.dist(p, q) / 0.005) + 1))
+        return p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1])
+
+    def touched(x, y, eps=1e-6):  # the zones the sampled segment touches, lines and vertices included
+        fx, fy = (x + half) / zone_size, (y + half) / zone_size
+        ii = [np.floor(fx + eps), np.floor(fx - eps)]
+        jj = [np.floor(fy + eps), np.floor(fy - eps)]
+        cells = np.concatenate([np.stack([i, j], 1) for i in ii for j in jj]).astype(int)
+        cells = cells[np.all((cells >= 0) & (cells < n), axis=1)]
+        return frozenset(map(tuple, np.unique(cells, axis=0).tolist()))
+
+    points = [(0.0, 0.0)] + [(-half + zone_size * i, -half + zone_size * j) for i in range(n + 1) for j in range(n + 1)]
+    points = [p for k, p in enumerate(points) if admissible(*p) and p not in points[:k]]
+    moves = {a: [] for a in range(len(points))}
+    for a, p in enumerate(points):
+        for b, q in enumerate(points):
+            if a == b:
+                continue
+            x, y = samples(p, q)
+            if np.all(admissible(x, y)):
+                moves[a].append((b, math.dist(p, q), math.atan2(q[1] - p[1], q[0] - p[0]), touched(x, y)))
+    return points, moves, touched(*samples((0.0, 0.0), (0.0, 0.0)))
+
+
 def exploration_bound(
     arena_size: float = 3.0,
     hole_size: float = 0.6,
@@ -118,35 +158,8 @@ def exploration_bound(
     s-bots ``turn_radius`` from the centroid). An upper bound on F_x = zones / n_zones:
     a real chain also needs room to turn and its first heading is random.
     """
-    half, n = arena_size / 2, int(round(arena_size / zone_size))
-    holes = [(sx * hole_offset, sy * hole_offset) for sx in (-1, 1) for sy in (-1, 1)] if hole_size > 0 else []
-
-    def admissible(x, y, eps=1e-9):
-        if abs(x) > half + eps or abs(y) > half + eps:
-            return False
-        return not any(abs(x - hx) < hole_size / 2 - eps and abs(y - hy) < hole_size / 2 - eps for hx, hy in holes)
-
-    def samples(p, q):
-        k = max(2, int(math.dist(p, q) / 0.005) + 1)
-        return [(p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1])) for t in np.linspace(0.0, 1.0, k)]
-
-    def touched(p, q, eps=1e-6):
-        out = set()
-        for x, y in samples(p, q):
-            fx, fy = (x + half) / zone_size, (y + half) / zone_size
-            for i in {math.floor(fx + eps), math.floor(fx - eps)}:
-                for j in {math.floor(fy + eps), math.floor(fy - eps)}:
-                    if 0 <= i < n and 0 <= j < n:
-                        out.add((i, j))
-        return frozenset(out)
-
-    points = [(0.0, 0.0)] + [(-half + zone_size * i, -half + zone_size * j) for i in range(n + 1) for j in range(n + 1)]
-    points = [p for k, p in enumerate(points) if admissible(*p) and p not in points[:k]]
-    moves = {a: [] for a in range(len(points))}
-    for a, p in enumerate(points):
-        for b, q in enumerate(points):
-            if a != b and all(admissible(*s) for s in samples(p, q)):
-                moves[a].append((b, math.dist(p, q), math.atan2(q[1] - p[1], q[0] - p[0]), touched(p, q)))
+    n = int(round(arena_size / zone_size))
+    points, moves, start = _vertex_graph(float(arena_size), float(hole_size), float(hole_offset), float(zone_size))
     best = {"zones": 0, "path": []}
 
     def dfs(node, used, zones, heading, path):
@@ -158,7 +171,7 @@ def exploration_bound(
                 continue
             dfs(b, used + d + turn, zones | z, h, path + [b])
 
-    dfs(0, 0.0, touched((0.0, 0.0), (0.0, 0.0)), None, [0])
+    dfs(0, 0.0, start, None, [0])
     return {"zones": best["zones"], "n_zones": n * n, "f_x": best["zones"] / (n * n), "path_length": path_length,
             "turn_radius": turn_radius, "path": [[round(c, 4) for c in points[i]] for i in best["path"]]}
 
