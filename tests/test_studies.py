@@ -8,8 +8,8 @@ import pytest
 
 from evojax_swarm import cli
 from evojax_swarm.studies import STUDIES
-from evojax_swarm.studies.base import Claim, Sample, interval95, verdict
-from evojax_swarm.studies.runner import fidelity_table, latest_rows, study_record
+from evojax_swarm.studies.base import Claim, Sample, StudyContext, interval95, verdict
+from evojax_swarm.studies.runner import fidelity_table, latest_rows, run_scenario, study_record
 
 BUILT = sorted(name for name, s in STUDIES.items() if s.run is not None)
 # The MJX studies' quick runs cost two to four MJX compiles each (1-2 min apiece on 2 cores);
@@ -72,6 +72,28 @@ def test_a_resumed_study_keeps_each_piece_and_names_every_device():
     old = {"study": "s", "profile": "default", "device": "cpu:cpu", "command": "a", "wall_s": 7.0}
     again = study_record("s", "default", old, {"device": "cpu:cpu", "command": "b", "wall_s": 1.0, "date": "d"})
     assert again["wall_s"] == 8.0 and again["device"] == "cpu:cpu" and len(again["pieces"]) == 2
+
+
+def test_a_complete_run_goes_on_when_more_generations_are_asked_for(tmp_path):
+    """--resume with --set generations=N above a complete run's generations extends it from its
+    last checkpoint, bit for bit the run that went to N at once; at N or below it is kept."""
+    said = []
+
+    def ctx(out, generations, resume):
+        sets = (f"generations={generations}", "checkpoint_every=1")
+        return StudyContext(out_dir=out, profile="quick", overrides=sets, resume=resume, progress=said.append)
+
+    at_once = run_scenario(ctx(tmp_path / "once", 4, False), "sphere_binary_ga", sub="evo")
+    two = run_scenario(ctx(tmp_path / "steps", 2, False), "sphere_binary_ga", sub="evo")
+    assert json.loads((two / "summary.json").read_text())["complete"]
+    run_scenario(ctx(tmp_path / "steps", 4, True), "sphere_binary_ga", sub="evo")
+    assert any("extended to 4" in m for m in said), said
+    assert (two / "metrics.jsonl").read_bytes() == (at_once / "metrics.jsonl").read_bytes()
+    summary = json.loads((two / "summary.json").read_text())
+    assert summary["complete"] and summary["generations"] == 4
+    before = (two / "metrics.jsonl").read_bytes()
+    run_scenario(ctx(tmp_path / "steps", 3, True), "sphere_binary_ga", sub="evo")
+    assert said[-1].endswith("complete (4 generations), kept") and (two / "metrics.jsonl").read_bytes() == before
 
 
 def test_verdict_rule():

@@ -62,7 +62,8 @@ def run_scenario(ctx: StudyContext, scenario: str, sub: str | None = None, extra
     """Run one training scenario of a study into ``ctx.out_dir / sub`` (the one run loop).
 
     With ``ctx.resume`` a run directory that has checkpoints goes on from the latest;
-    a complete one is left as it is (and post-evaluated again only with ``post_only``).
+    a complete one is left as it is (and post-evaluated again only with ``post_only``),
+    unless more generations are asked for than it ran: then it goes on to them.
     """
     raw = load_study_scenario(ctx, scenario, extra)
     exp = experiment.build(raw)
@@ -70,9 +71,12 @@ def run_scenario(ctx: StudyContext, scenario: str, sub: str | None = None, extra
     resume_from = None
     if ctx.resume and (run_dir / "summary.json").exists() and not post_only:
         summary = json.loads((run_dir / "summary.json").read_text())
-        if summary.get("complete"):
+        if summary.get("complete") and summary["generations"] >= exp.config["generations"]:
             ctx.progress(f"{run_dir}: complete ({summary['generations']} generations), kept")
             return run_dir
+        if summary.get("complete"):  # a longer run asked for (--set generations=...): it goes on
+            ctx.progress(f"{run_dir}: complete at {summary['generations']} generations, "
+                         f"extended to {exp.config['generations']}")  # fmt: skip
     if ctx.resume:
         resume_from = checkpoint.latest(run_dir / "checkpoints")
     t0 = time.perf_counter()
