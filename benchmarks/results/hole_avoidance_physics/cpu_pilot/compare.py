@@ -6,7 +6,10 @@ generation: the best and the population's mean fitness, and the survival in e2 o
 
 Reads ``cpu_pilot/evolution/metrics.jsonl`` (written by the command in ``cpu_pilot/README.md``); writes
 ``compare.jsonl`` (one line per generation: the pilot's numbers and the rule model's mean, min and max over its
-10 replications at that generation) and ``compare.png``.
+10 replications at that generation), ``compare_windows.jsonl`` (the same numbers averaged over windows of 10
+generations that end at the pilot's last: the pilot's, the rule model's mean of its 10 replications and its best
+replication's; the table in
+``../../NOTES.md``) and ``compare.png``.
 """
 import json
 from pathlib import Path
@@ -41,6 +44,20 @@ for g in gens:
     out.append(line)
 (HERE / "compare.jsonl").write_text("".join(json.dumps(x) + "\n" for x in out))
 
+windows = []
+for lo in sorted(range(gens[-1] - 10, -1, -10)):  # windows that end at the pilot's last generation
+    span = [x for x in out if lo < x["generation"] <= lo + 10]
+    line = {"generations": [lo + 1, lo + 10]}
+    for k in KEYS:
+        line[f"physics_cpu/{k}"] = float(np.mean([x[f"physics_cpu/{k}"] for x in span]))
+        per_rep = np.mean([[r[k] for r in rule[x["generation"]]] for x in span], axis=0)  # each replication's mean
+        line[f"rule_h100/{k}"] = {"mean": float(per_rep.mean()), "best": float(per_rep.max()), "n": len(per_rep)}
+    windows.append(line)
+    print(f"generations {lo + 1}-{lo + 10}: " + ", ".join(
+        f"{k} {line[f'physics_cpu/{k}']:.3f} (rule {line[f'rule_h100/{k}']['mean']:.3f}, best "
+        f"{line[f'rule_h100/{k}']['best']:.3f})" for k in KEYS))
+(HERE / "compare_windows.jsonl").write_text("".join(json.dumps(x) + "\n" for x in windows))
+
 fig, axes = plt.subplots(1, 2, figsize=(11, 4))
 for ax, (k_best, k_mean, title) in zip(axes, (("fitness_best", "fitness_mean", "fitness F_e"),
                                               ("best/survival", "mean/survival", "survival in e2 (F_s)"))):
@@ -56,7 +73,8 @@ for ax, (k_best, k_mean, title) in zip(axes, (("fitness_best", "fitness_mean", "
     ax.set_title(title)
     ax.legend(fontsize=7)
 axes[0].axhline(0.8, color="k", lw=0.6, ls=":")  # Fig. 2a: the best reach 80 % of the maximum (1)
-fig.suptitle("Hole avoidance: a short evolution on the physics holes (CPU) beside the rule-model evolution (H100)")
+fig.suptitle(f"Hole avoidance: {gens[-1]} generations on the physics holes (CPU, 1 replication) beside the rule-model "
+             "evolution (H100, 10)")
 fig.tight_layout()
 fig.savefig(HERE / "compare.png", dpi=110)
 print(f"{len(gens)} generations compared -> {HERE / 'compare.jsonl'}, compare.png")
