@@ -7,6 +7,7 @@ import math
 import pytest
 
 from evojax_swarm import cli
+from evojax_swarm.config import ConfigError
 from evojax_swarm.studies import STUDIES
 from evojax_swarm.studies.base import Claim, Sample, StudyContext, interval95, verdict
 from evojax_swarm.studies.runner import fidelity_table, latest_rows, run_scenario, study_record
@@ -94,6 +95,11 @@ def test_a_complete_run_goes_on_when_more_generations_are_asked_for(tmp_path):
     before = (two / "metrics.jsonl").read_bytes()
     run_scenario(ctx(tmp_path / "steps", 3, True), "sphere_binary_ga", sub="evo")
     assert said[-1].endswith("complete (4 generations), kept") and (two / "metrics.jsonl").read_bytes() == before
+    for ckpt in (two / "checkpoints").iterdir():  # nothing to go on from: refused, nothing touched
+        ckpt.unlink()
+    with pytest.raises(ConfigError, match="no checkpoint"):
+        run_scenario(ctx(tmp_path / "steps", 6, True), "sphere_binary_ga", sub="evo")
+    assert (two / "metrics.jsonl").read_bytes() == before
 
 
 def test_verdict_rule():

@@ -68,17 +68,20 @@ def run_scenario(ctx: StudyContext, scenario: str, sub: str | None = None, extra
     raw = load_study_scenario(ctx, scenario, extra)
     exp = experiment.build(raw)
     run_dir = ctx.out_dir / (sub or Path(scenario).name)
-    resume_from = None
+    resume_from, summary = None, {}
     if ctx.resume and (run_dir / "summary.json").exists() and not post_only:
         summary = json.loads((run_dir / "summary.json").read_text())
         if summary.get("complete") and summary["generations"] >= exp.config["generations"]:
             ctx.progress(f"{run_dir}: complete ({summary['generations']} generations), kept")
             return run_dir
-        if summary.get("complete"):  # a longer run asked for (--set generations=...): it goes on
-            ctx.progress(f"{run_dir}: complete at {summary['generations']} generations, "
-                         f"extended to {exp.config['generations']}")  # fmt: skip
     if ctx.resume:
         resume_from = checkpoint.latest(run_dir / "checkpoints")
+    if summary.get("complete") and resume_from is None:
+        raise ConfigError(f"{run_dir}: complete at {summary['generations']} generations with no checkpoint to go on "
+                          f"to {exp.config['generations']} from")  # fmt: skip
+    if summary.get("complete"):  # more generations asked for (--set generations=...)
+        ctx.progress(f"{run_dir}: complete at {summary['generations']} generations, extended to "
+                     f"{exp.config['generations']} from {resume_from.name}")  # fmt: skip
     t0 = time.perf_counter()
     last = [t0]
 
