@@ -7,6 +7,8 @@
 #      and with Warp, its agreement with C MuJoCo ($OUT/ants_agree.jsonl);
 #   3. the hole-avoidance paper evolution on physics holes (issue 20), for the HA_S seconds left, resumed from
 #      .gpurun/ha when that folder travelled back in (carry it) and returned as $OUT/ha.tgz;
+#   3b. the same evolution under the footnote-4 count of the exploration term (task.zones_full=6), if HA6_S > 120,
+#      in .gpurun/ha6, returned as $OUT/ha6.tgz (carry .gpurun/ha6 back in to resume);
 #   4. the Morphobots' T_1/2 against N at N = 4096 and 8192 (issue 21, Fig. 6G-H), if MSC_S > 60: the committed
 #      CPU run (N = 64 ... 2048, benchmarks/results/morphobots_scaling) resumed in .gpurun/msc, each size written
 #      when it is done; a size cut short leaves its state there (morphobots_scaling_N<n>.partial.npz), which the
@@ -14,7 +16,7 @@
 # Runs in the repository root of the device machine, with .gpusite carried (built by benchmarks/pack_gpusite.sh:
 # site.txz, mujoco, mujoco-mjx and trimesh unpacked for Python 3.12; jax_md's wheel) and, for Warp, .gpuwarp
 # (benchmarks/pack_warp.py --no-split).
-# Usage: A2D_S=200 ANTS_S=200 HA_S=190 MSC_S=0 bash benchmarks/gpu_chunk.sh
+# Usage: A2D_S=200 ANTS_S=200 HA_S=190 HA6_S=0 MSC_S=0 bash benchmarks/gpu_chunk.sh
 # Size: a device call carries at most 64 MiB; the tracked files are 53.8 MiB (2026-12-18), 52 of them under
 # benchmarks/results, which only step 4 reads. With Warp, leave them behind for the call (and commit nothing
 # meanwhile): git rm -r -q --cached benchmarks/results; echo /benchmarks/results/ >>.git/info/exclude;
@@ -24,6 +26,7 @@ set -u
 A2D_S=${A2D_S:-0}
 ANTS_S=${ANTS_S:-0}
 HA_S=${HA_S:-0}
+HA6_S=${HA6_S:-0}
 MSC_S=${MSC_S:-0}
 OUT=${OUT:-/tmp/out}
 mkdir -p /tmp/site "$OUT"
@@ -74,6 +77,15 @@ if [ "$HA_S" -gt 120 ]; then
     --set budget_s=$((HA_S - 90)) --set chunk=5 --set 'experiment.run=[]' >"$OUT/ha.log" 2>&1
   echo "hole avoidance: rc $?"; tail -30 "$OUT/ha.log"
   tar czf "$OUT/ha.tgz" .gpurun/ha
+fi
+if [ "$HA6_S" -gt 120 ]; then
+  # the same protocol evolved under the footnote-4 reading of the exploration term (task.zones_full=6: the 6 zones
+  # a walk from the centre reaches along the corridors are worth F_x = 1), in .gpurun/ha6, returned as $OUT/ha6.tgz
+  if [ -d .gpurun/ha6 ]; then where=(--resume .gpurun/ha6); else where=(--out .gpurun/ha6); fi
+  timeout "$HA6_S" python3 -m evojax_swarm.cli reproduce hole_avoidance --profile paper "${where[@]}" \
+    --set task.zones_full=6 --set budget_s=$((HA6_S - 90)) --set chunk=5 --set 'experiment.run=[]' >"$OUT/ha6.log" 2>&1
+  echo "hole avoidance, zones_full=6: rc $?"; tail -30 "$OUT/ha6.log"
+  tar czf "$OUT/ha6.tgz" .gpurun/ha6
 fi
 if [ "$MSC_S" -gt 60 ]; then
   [ -d .gpurun/msc ] || cp -r benchmarks/results/morphobots_scaling .gpurun/msc
