@@ -34,8 +34,9 @@ PADDING_SCRIPT = textwrap.dedent(
 
     out = {"cases": {}}
     parents = {20: 4, 21: 3, 100: 4}
-    for name in ("ga", "pso"):
-        for pop in (20, 21, 100):
+    # the padding is the trainer's, whatever the strategy: the GA at every size, PSO at the odd one
+    for name, pops in (("ga", (20, 21, 100)), ("pso", (21,))):
+        for pop in pops:
             kw = {"n_parents": parents[pop]} if name == "ga" else {}
             runs = {}
             for n in (1, 3, 4):
@@ -84,7 +85,7 @@ PADDING_SCRIPT = textwrap.dedent(
 )
 
 
-#: LLVM at -O0 without its expensive passes: the subprocess's 19 programs compile in about half
+#: LLVM at -O0 without its expensive passes: the subprocess's programs compile in about half
 #: the time; every comparison below is between device counts under the same flags
 FAST_COMPILE_FLAGS = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
 
@@ -101,8 +102,7 @@ PADDED_TEAMS = {(3, 20): 21, (3, 21): 21, (3, 100): 102, (4, 20): 20, (4, 21): 2
 
 
 @pytest.mark.parametrize("devices", [3, 4])
-@pytest.mark.parametrize("strategy", ["ga", "pso"])
-@pytest.mark.parametrize("pop", [20, 21, 100])
+@pytest.mark.parametrize(("strategy", "pop"), [("ga", 20), ("ga", 21), ("ga", 100), ("pso", 21)])
 def test_padded_run_matches_one_device(padded, devices, strategy, pop):
     case = padded["cases"][f"{devices}-{strategy}-{pop}"]
     assert case["padded"] == PADDED_TEAMS[devices, pop]  # sharded, never the one-device fallback
@@ -122,6 +122,6 @@ def test_padded_teams_are_never_counted(padded, devices):
 
 
 def test_padding_is_said_once(padded):
-    # sizes that pad: 20/3, 21/4, 100/3 (ga and pso each: same size, said once) and 21/4 again (Marked)
+    # sizes that pad: 20/3, 21/4, 100/3 (21/4 for ga and pso: same size, said once) and 21/4 again (Marked)
     assert len(padded["warnings"]) == 3, padded["warnings"]
     assert any("21 teams do not divide over 4 devices: padding to 24" in w for w in padded["warnings"])

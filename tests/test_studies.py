@@ -29,7 +29,8 @@ MJX_STUDIES = {"coordinated_motion", "hole_avoidance", "ant_aggregation", "ant_a
 # CI runs every quick profile after the fast suite: `pytest -m extended` (.ci/run).
 COSTLY_QUICK = {"khepera_noise_study", "khepera_group_size", "khepera_aggregation", "khepera_noise_map",
                 "morphobots_evolved", "homing", "noisy_rosenbrock", "khepera_obstacle_avoidance",
-                "morphobots_social", "morphobots_scaling", "morphobots_calibration"}  # 9-12 s CPU each
+                "morphobots_social", "morphobots_scaling", "morphobots_calibration",  # 9-12 s CPU each
+                "morphobots_phototaxis"}  # 14 s quiet (30 s under a load of ~4); its study test is fast
 QUICK_RUNS = [pytest.param(n, marks=[pytest.mark.extended] + ([pytest.mark.slow] if n in MJX_STUDIES | COSTLY_QUICK
                                                                   else []))
               for n in BUILT]
