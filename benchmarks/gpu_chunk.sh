@@ -17,7 +17,7 @@
 # site.txz, mujoco, mujoco-mjx and trimesh unpacked for Python 3.12; jax_md's wheel) and, for Warp, .gpuwarp
 # (benchmarks/pack_warp.py --no-split).
 # Usage: A2D_S=200 ANTS_S=200 HA_S=190 HA6_S=0 MSC_S=0 bash benchmarks/gpu_chunk.sh
-# Size: a device call carries at most 64 MiB; the tracked files are 53.8 MiB (2026-12-18), 52 of them under
+# Size: a device call carries at most 64 MiB; the tracked files are 57.1 MiB (2026-12-18, late), 55 of them under
 # benchmarks/results, which only step 4 reads. With Warp, leave them behind for the call (and commit nothing
 # meanwhile): git rm -r -q --cached benchmarks/results; echo /benchmarks/results/ >>.git/info/exclude;
 # afterwards: git reset -q -- benchmarks/results, and drop that line from .git/info/exclude. Then Warp whole
