@@ -18,10 +18,12 @@
 # (benchmarks/pack_warp.py --no-split).
 # Usage: A2D_S=200 ANTS_S=200 HA_S=190 HA6_S=0 MSC_S=0 bash benchmarks/gpu_chunk.sh
 # Size: a device call carries at most 64 MiB; the tracked files are 57.1 MiB (2026-12-18, late), 55 of them under
-# benchmarks/results, which only step 4 reads. With Warp, leave them behind for the call (and commit nothing
-# meanwhile): git rm -r -q --cached benchmarks/results; echo /benchmarks/results/ >>.git/info/exclude;
+# benchmarks/results, and with .gpusite (5.8 MiB) a call was refused as too large. So leave benchmarks/results
+# behind for every call (only step 4 reads it, and it can start from a copy in .gpurun/msc), and commit nothing
+# meanwhile: git rm -r -q --cached benchmarks/results; echo /benchmarks/results/ >>.git/info/exclude;
+# for MSC_S also: cp -r benchmarks/results/morphobots_scaling .gpurun/msc, and carry .gpurun/msc with .gpusite;
 # afterwards: git reset -q -- benchmarks/results, and drop that line from .git/info/exclude. Then Warp whole
-# (53.0 MiB) and .gpusite (5.8 MiB) fit one call.
+# (53.0 MiB) and .gpusite (5.8 MiB) fit one call too.
 set -u
 A2D_S=${A2D_S:-0}
 ANTS_S=${ANTS_S:-0}
