@@ -6,8 +6,9 @@ F_e1 (coordinated motion, the same term in both).
 
     python benchmarks/results/hole_avoidance_physics/cpu_zones6/compare.py
 
-Writes ``compare.jsonl`` (one line per generation both runs reached), ``compare_windows.jsonl`` (means over
-windows of 10 generations ending at this run's last) and ``compare.png``.
+Writes ``compare.jsonl`` (one line per generation of this run, the pilot's beside it where the pilot reached that
+generation), ``compare_windows.jsonl`` (means over windows of 10 generations ending at this run's last; the pilot's
+where it has the whole window) and ``compare.png`` (each run to its own last generation).
 """
 import json
 from pathlib import Path
@@ -28,30 +29,33 @@ def rows(path):
 
 
 z6, pilot = rows(HERE / "evolution" / "metrics.jsonl"), rows(PILOT)
-gens = sorted(g for g in z6 if g in pilot)
-out = [{"generation": g, **{f"zones6/{k}": z6[g][k] for k in KEYS}, **{f"pilot/{k}": pilot[g][k] for k in KEYS}}
-       for g in gens]
+gens = sorted(z6)
+out = [{"generation": g, **{f"zones6/{k}": z6[g][k] for k in KEYS},
+        **({f"pilot/{k}": pilot[g][k] for k in KEYS} if g in pilot else {})} for g in gens]
 (HERE / "compare.jsonl").write_text("".join(json.dumps(x) + "\n" for x in out))
 windows = []
 for lo in sorted(range(gens[-1] - 10, -1, -10)):
     span = [x for x in out if lo < x["generation"] <= lo + 10]
+    runs = ("zones6", "pilot") if all("pilot/fitness_best" in x for x in span) else ("zones6",)
     line = {"generations": [lo + 1, lo + 10],
-            **{f"{run}/{k}": float(np.mean([x[f"{run}/{k}"] for x in span])) for run in ("zones6", "pilot") for k in KEYS}}
+            **{f"{run}/{k}": float(np.mean([x[f"{run}/{k}"] for x in span])) for run in runs for k in KEYS}}
     windows.append(line)
     print(f"generations {lo + 1}-{lo + 10}: " + ", ".join(
-        f"{k} {line[f'zones6/{k}']:.3f} (pilot {line[f'pilot/{k}']:.3f})" for k in KEYS))
+        f"{k} {line[f'zones6/{k}']:.3f}" + (f" (pilot {line[f'pilot/{k}']:.3f})" if "pilot" in runs else "")
+        for k in KEYS))
 (HERE / "compare_windows.jsonl").write_text("".join(json.dumps(x) + "\n" for x in windows))
 
 fig, axes = plt.subplots(1, 4, figsize=(17, 3.8))
-g = np.array(gens)
 panels = (("fitness (each under its own reading)", "fitness_best", "fitness_mean"),
           ("survival in e2", "best/survival", "mean/survival"), ("zones visited (of 25)", "best/zones", "mean/zones"),
           ("F_e1 of the best", "best/f_e1", None))
 for ax, (title, kb, km) in zip(axes, panels):
     for run, colour, label in (("zones6", "C3", "zones_full=6"), ("pilot", "C0", "default count (pilot)")):
-        ax.plot(g, [x[f"{run}/{kb}"] for x in out], color=colour, label=f"{label}, best")
+        src = z6 if run == "zones6" else pilot
+        g = sorted(src)
+        ax.plot(g, [src[i][kb] for i in g], color=colour, label=f"{label}, best")
         if km:
-            ax.plot(g, [x[f"{run}/{km}"] for x in out], color=colour, ls="--", label=f"{label}, population")
+            ax.plot(g, [src[i][km] for i in g], color=colour, ls="--", label=f"{label}, population")
     ax.set_title(title)
     ax.set_xlabel("generation")
 axes[0].legend(fontsize=7)
